@@ -1,0 +1,74 @@
+"""Datasets by name, as taken by ``--dataset`` everywhere.
+
+Each entry knows its evaluation splits, its window geometry, the horizons at which
+RMSE is reported and how agents are judged to collide (circles for pedestrians,
+oriented boxes for vehicles).  Adding a dataset means one module and one entry here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from cftraj.data.windows import WindowSet
+from cftraj.errors import CftrajError
+
+
+@dataclass(frozen=True)
+class CollisionGeometry:
+    """How agents are judged to collide.
+
+    ``circle``: centres within ``2 * radius`` metres (TrajNet++; 0.1 m for pedestrians).
+    ``box``: oriented rectangles of each agent's (length, width) overlap.
+    """
+
+    kind: Literal["circle", "box"] = "circle"
+    radius: float = 0.1
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """One dataset as the CLI sees it.
+
+    Attributes:
+        name: registry name.
+        splits: evaluation split names (``--split``); ``all`` evaluates each and averages.
+        default_split: used when ``--split`` is not given.
+        horizons: seconds after the last observation at which RMSE is reported.
+        collision: the collision geometry.
+        load: ``(data_dir, split, part) -> WindowSet`` with part in train/val/test.
+    """
+
+    name: str
+    splits: tuple[str, ...]
+    default_split: str
+    horizons: tuple[float, ...]
+    collision: CollisionGeometry
+    load: Callable[[Path, str, str], WindowSet]
+
+
+def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
+    from cftraj.data import ethucy
+
+    return ethucy.load_windows(data_dir, split, part)
+
+
+DATASETS: dict[str, DatasetInfo] = {
+    "ethucy": DatasetInfo(
+        name="ethucy",
+        splits=("eth", "hotel", "univ", "zara1", "zara2"),
+        default_split="eth",
+        # 0.4 s steps: whole seconds fall between steps, so report at 3, 6, 9, 12 steps.
+        horizons=(1.2, 2.4, 3.6, 4.8),
+        collision=CollisionGeometry("circle", 0.1),
+        load=_ethucy_load,
+    ),
+}
+
+
+def get_dataset(name: str) -> DatasetInfo:
+    if name not in DATASETS:
+        raise CftrajError(f"unknown dataset {name!r}; available: {', '.join(sorted(DATASETS))}")
+    return DATASETS[name]

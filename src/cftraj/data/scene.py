@@ -1,0 +1,251 @@
+"""The multi-agent scene: dense agents × time arrays in metres and seconds.
+
+A :class:`Scene` is one continuous recording (or simulation run) on one time base.
+Every dataset adapter produces Scenes; windowing (:mod:`cftraj.data.windows`) cuts them
+into samples.  Scenes are built from a long table (one row per agent per frame) by
+:func:`scene_from_table` without Python loops over rows, agents or frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cftraj.errors import DataError
+
+#: Agent type codes stored in ``Scene.agent_type`` (int8).  Index = code.
+AGENT_TYPES: tuple[str, ...] = ("unknown", "vehicle", "pedestrian", "cyclist", "truck")
+
+_TYPE_ALIASES: dict[str, str] = {
+    "unknown": "unknown",
+    "": "unknown",
+    "vehicle": "vehicle",
+    "car": "vehicle",
+    "auto": "vehicle",
+    "automobile": "vehicle",
+    "motorcycle": "vehicle",
+    "bus": "truck",
+    "truck": "truck",
+    "pedestrian": "pedestrian",
+    "ped": "pedestrian",
+    "person": "pedestrian",
+    "cyclist": "cyclist",
+    "bicycle": "cyclist",
+    "bike": "cyclist",
+}
+
+#: Dense scenes larger than this many agent-frames are refused: a wrong ``frame``
+#: column (e.g. timestamps in microseconds) would otherwise allocate gigabytes.
+MAX_DENSE_CELLS = 400_000_000
+
+
+def agent_type_code(name: str) -> int:
+    """Code of an agent type name (case-insensitive, common aliases accepted)."""
+    key = _TYPE_ALIASES.get(name.strip().lower())
+    if key is None:
+        raise DataError(f"unknown agent type {name!r}; known types: {', '.join(AGENT_TYPES)}")
+    return AGENT_TYPES.index(key)
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Agents × time arrays of one recording, in metres, m/s and radians.
+
+    Attributes:
+        positions: ``(N, T, 2)`` float32 agent centres in metres (zero where invalid).
+        velocities: ``(N, T, 2)`` float32 in m/s (zero where invalid).
+        valid: ``(N, T)`` bool, True where the agent is present.
+        agent_ids: ``(N,)`` int64 ids as in the source (unique within the scene).
+        agent_type: ``(N,)`` int8 codes into :data:`AGENT_TYPES`.
+        dt: time step between consecutive frames of the arrays, seconds.
+        frame0: source frame id of time index 0.
+        frame_step: source frame ids per time index (e.g. 10 for ETH/UCY's 0.4 s steps).
+        extent: optional ``(N, 2)`` float32 (length, width) in metres.
+        heading: optional ``(N, T)`` float32 radians, counter-clockwise from +x.
+        metadata: free-form (``source``, ``name``, ``scenario``...).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    valid: np.ndarray
+    agent_ids: np.ndarray
+    agent_type: np.ndarray
+    dt: float
+    frame0: int = 0
+    frame_step: int = 1
+    extent: np.ndarray | None = None
+    heading: np.ndarray | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n, t = self.valid.shape
+        checks = {
+            "positions": (self.positions.shape, (n, t, 2)),
+            "velocities": (self.velocities.shape, (n, t, 2)),
+            "agent_ids": (self.agent_ids.shape, (n,)),
+            "agent_type": (self.agent_type.shape, (n,)),
+        }
+        if self.extent is not None:
+            checks["extent"] = (self.extent.shape, (n, 2))
+        if self.heading is not None:
+            checks["heading"] = (self.heading.shape, (n, t))
+        for name, (got, want) in checks.items():
+            if got != want:
+                raise ValueError(f"Scene.{name} has shape {got}, expected {want}")
+        if not self.dt > 0:
+            raise ValueError(f"Scene.dt must be positive, got {self.dt}")
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.valid.shape[0])
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.valid.shape[1])
+
+    @property
+    def name(self) -> str:
+        return str(self.metadata.get("name", "scene"))
+
+    def frame_ids(self) -> np.ndarray:
+        """``(T,)`` int64 source frame id of each time index."""
+        return self.frame0 + self.frame_step * np.arange(self.num_frames, dtype=np.int64)
+
+
+def finite_difference_velocity(positions: np.ndarray, valid: np.ndarray, dt: float) -> np.ndarray:
+    """Velocities from positions by backward differences, forward at a track's first frame.
+
+    Args:
+        positions: ``(N, T, 2)`` metres.
+        valid: ``(N, T)`` bool.
+        dt: seconds between frames.
+
+    Returns:
+        ``(N, T, 2)`` float32 m/s; zero where the agent is invalid or has no valid
+        neighbouring frame (single-frame tracks).
+    """
+    vel = np.zeros(positions.shape, dtype=np.float32)
+    if positions.shape[1] < 2:
+        return vel
+    diff = (positions[:, 1:] - positions[:, :-1]) / dt  # (N, T-1, 2): motion from t-1 to t
+    both = valid[:, 1:] & valid[:, :-1]
+    backward = np.zeros_like(vel)
+    backward[:, 1:] = np.where(both[..., None], diff, 0.0)
+    has_back = np.zeros(valid.shape, dtype=bool)
+    has_back[:, 1:] = both
+    forward = np.zeros_like(vel)
+    forward[:, :-1] = np.where(both[..., None], diff, 0.0)
+    has_fwd = np.zeros(valid.shape, dtype=bool)
+    has_fwd[:, :-1] = both
+    vel = np.where(has_back[..., None], backward, np.where(has_fwd[..., None], forward, 0.0))
+    return vel.astype(np.float32)
+
+
+def _frame_index(
+    frames: np.ndarray, frame_step: int | None, where: str
+) -> tuple[np.ndarray, int, int]:
+    """Map integer frame ids to dense time indices; returns (index, frame0, step)."""
+    frame0 = int(frames.min())
+    uniq = np.unique(frames)
+    if frame_step is None:
+        frame_step = int(np.gcd.reduce(np.diff(uniq))) if len(uniq) > 1 else 1
+    offset = frames - frame0
+    if np.any(offset % frame_step):
+        bad = int(frames[np.argmax(offset % frame_step != 0)])
+        raise DataError(
+            f"{where}: frame {bad} is not on the grid of frame {frame0} + k * {frame_step}"
+        )
+    return offset // frame_step, frame0, frame_step
+
+
+def scene_from_table(
+    table: pd.DataFrame,
+    dt: float,
+    *,
+    frame_step: int | None = None,
+    metadata: dict[str, Any] | None = None,
+    where: str = "table",
+) -> Scene:
+    """Build a :class:`Scene` from a validated long table, vectorised.
+
+    Args:
+        table: one row per (frame, agent) with integer ``frame``, ``agent_id`` and float
+            ``x``, ``y`` in metres; optional ``vx``, ``vy`` (m/s), ``type`` (str or code),
+            ``length``, ``width`` (m, the first row of each agent is used),
+            ``heading`` (radians, counter-clockwise from +x).
+        dt: seconds between consecutive frames of the dense time axis, i.e. between
+            frame ids ``frame_step`` apart.
+        frame_step: frame ids per time step; inferred as the gcd of frame differences.
+        metadata: stored on the scene (``name``, ``source``, ``scenario``...).
+        where: prefix for error messages (usually the file name).
+    """
+    if len(table) == 0:
+        raise DataError(f"{where}: no rows")
+    frames = table["frame"].to_numpy(dtype=np.int64)
+    ids = table["agent_id"].to_numpy(dtype=np.int64)
+    t_idx, frame0, step = _frame_index(frames, frame_step, where)
+    agent_ids, a_idx = np.unique(ids, return_inverse=True)
+    n, t = len(agent_ids), int(t_idx.max()) + 1
+    if n * t > MAX_DENSE_CELLS:
+        raise DataError(
+            f"{where}: {n} agents x {t} frames is too large for one dense scene; "
+            "check the frame column's units or split the recording"
+        )
+    valid = np.zeros((n, t), dtype=bool)
+    flat = a_idx * t + t_idx
+    if len(np.unique(flat)) != len(flat):
+        raise DataError(f"{where}: duplicate (frame, agent_id) rows")
+    valid[a_idx, t_idx] = True
+    pos = np.zeros((n, t, 2), dtype=np.float32)
+    pos[a_idx, t_idx, 0] = table["x"].to_numpy(dtype=np.float64)
+    pos[a_idx, t_idx, 1] = table["y"].to_numpy(dtype=np.float64)
+    if "vx" in table and "vy" in table:
+        vel = np.zeros((n, t, 2), dtype=np.float32)
+        vel[a_idx, t_idx, 0] = table["vx"].to_numpy(dtype=np.float64)
+        vel[a_idx, t_idx, 1] = table["vy"].to_numpy(dtype=np.float64)
+    else:
+        vel = finite_difference_velocity(pos, valid, dt)
+
+    # Per-agent attributes come from each agent's first row in table order.
+    _, first = np.unique(a_idx, return_index=True)
+    if "type" in table:
+        types = table["type"].to_numpy()[first]
+        if types.dtype.kind in "iu":
+            codes = types.astype(np.int8)
+        else:
+            try:
+                lookup = {name: agent_type_code(str(name)) for name in pd.unique(types)}
+            except DataError as exc:
+                raise DataError(f"{where}: column 'type': {exc}") from None
+            codes = pd.Series(types).map(lookup).to_numpy(dtype=np.int8)
+    else:
+        codes = np.zeros(n, dtype=np.int8)
+    extent = None
+    if "length" in table and "width" in table:
+        extent = np.stack(
+            [
+                table["length"].to_numpy(np.float64)[first],
+                table["width"].to_numpy(np.float64)[first],
+            ],
+            axis=-1,
+        ).astype(np.float32)
+    heading = None
+    if "heading" in table:
+        heading = np.zeros((n, t), dtype=np.float32)
+        heading[a_idx, t_idx] = table["heading"].to_numpy(dtype=np.float64)
+    return Scene(
+        positions=pos,
+        velocities=vel,
+        valid=valid,
+        agent_ids=agent_ids,
+        agent_type=codes,
+        dt=float(dt),
+        frame0=frame0,
+        frame_step=step,
+        extent=extent,
+        heading=heading,
+        metadata=dict(metadata or {}),
+    )

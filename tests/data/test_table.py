@@ -1,0 +1,109 @@
+"""Generic long-table loader: good files load, each defect gives one clear error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cftraj.data.table import load_tracks
+from cftraj.errors import DataError
+
+GOOD = (
+    "frame,agent_id,x,y,type,length,width\n"
+    "0,1,0.0,0.0,car,4.5,1.8\n"
+    "0,2,5.0,1.0,car,4.5,1.8\n"
+    "1,1,1.0,0.0,car,4.5,1.8\n"
+    "2,1,2.0,0.5,car,4.5,1.8\n"
+    "2,2,6.0,1.0,car,4.5,1.8\n"
+)
+
+
+def write(tmp_path: Path, text: str, name: str = "tracks.csv") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_good_csv_builds_scene(tmp_path: Path) -> None:
+    scene = load_tracks(write(tmp_path, GOOD), dt=0.1)
+    assert scene.positions.shape == (2, 3, 2)
+    np.testing.assert_array_equal(scene.valid, [[True, True, True], [True, False, True]])
+    np.testing.assert_allclose(scene.positions[0, 2], [2.0, 0.5])
+    # Backward difference: (2.0 - 1.0) / 0.1 at frame 2, forward at the first frame.
+    np.testing.assert_allclose(scene.velocities[0, :, 0], [10.0, 10.0, 10.0], rtol=1e-6)
+    # Agent 2 has no consecutive frames: no velocity can be derived.
+    np.testing.assert_allclose(scene.velocities[1], 0.0)
+    np.testing.assert_allclose(scene.extent, [[4.5, 1.8], [4.5, 1.8]])
+    assert scene.name == "tracks"
+
+
+def test_parquet_and_column_case(tmp_path: Path) -> None:
+    df = pd.DataFrame(
+        {"Frame": [10, 20, 30], "Agent_ID": [7, 7, 7], "X": [0.0, 1, 2], "Y": [0.0, 0, 0]}
+    )
+    p = tmp_path / "t.parquet"
+    df.to_parquet(p)
+    scene = load_tracks(p, dt=0.4)
+    assert scene.frame_step == 10 and scene.frame0 == 10
+    np.testing.assert_allclose(scene.velocities[0, :, 0], 2.5)
+
+
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        ("", r"tracks\.csv: file is empty"),
+        ("frame,agent_id,x,y\n", r"header but no data rows"),
+        (
+            "frame,agentid,x,y\n0,1,0,0\n",
+            r"missing required column 'agent_id'.*did you mean 'agentid'",
+        ),
+        ("frame,agent_id,x\n0,1,0\n", r"missing required column 'y'"),
+        (
+            "frame,agent_id,x,y\n0,1,0,0\n1,1,abc,0\n",
+            r"line 3, column 'x': value 'abc' is not a number",
+        ),
+        ("frame,agent_id,x,y\n0,1,0,0\n1,1,nan,0\n", r"line 3, column 'x': value 'nan' is NaN"),
+        (
+            "frame,agent_id,x,y\n0,1,0,0\n1,1,0,inf\n",
+            r"line 3, column 'y': value 'inf' is not finite",
+        ),
+        ("frame,agent_id,x,y\n0,1,0,0\n1,1,0,\n", r"line 3, column 'y': value '' is empty"),
+        (
+            "frame,agent_id,x,y\n0,1,0,0\n0.5,1,0,0\n",
+            r"line 3, column 'frame': value '0.5' is not an integer",
+        ),
+        (
+            "frame,agent_id,x,y\n0,1,0,0\n1,1,0,0\n0,1,3,3\n",
+            r"line 4: duplicate row for frame 0, agent 1 \(first seen at line 2\)",
+        ),
+        (
+            "frame,agent_id,x,y,length,width\n0,1,0,0,-1,2\n",
+            r"line 2, column 'length'.*must be positive",
+        ),
+        (
+            "frame,agent_id,x,y,type\n0,1,0,0,spaceship\n",
+            r"column 'type': unknown agent type 'spaceship'",
+        ),
+    ],
+)
+def test_bad_input_errors(tmp_path: Path, text: str, pattern: str) -> None:
+    with pytest.raises(DataError, match=pattern):
+        load_tracks(write(tmp_path, text), dt=0.1)
+
+
+def test_missing_file_and_bad_dt(tmp_path: Path) -> None:
+    with pytest.raises(DataError, match="no such file"):
+        load_tracks(tmp_path / "nope.csv", dt=0.1)
+    with pytest.raises(DataError, match="dt must be a positive"):
+        load_tracks(write(tmp_path, GOOD), dt=0.0)
+
+
+def test_huge_frame_range_is_refused(tmp_path: Path) -> None:
+    text = "frame,agent_id,x,y\n0,1,0,0\n1,1,0,0\n"
+    for a in range(2, 2000):
+        text += f"{10**6},{a},0,0\n"
+    with pytest.raises(DataError, match="too large for one dense scene"):
+        load_tracks(write(tmp_path, text), dt=0.1)
