@@ -133,3 +133,18 @@ def test_concat_renumbers_scenes() -> None:
     np.testing.assert_array_equal(
         both.subset(np.array([a.num_windows])).pos, a.subset(np.array([0])).pos
     )
+
+
+def test_extras_follow_rows(tmp_path: Path) -> None:
+    ws = make_windows(ramp_scene(), WindowSpec(dt=0.2, n_hist=3, n_fut=2))
+    ws.extras["lane"] = ws.agent_id.astype(np.int16) * 2
+    sub = ws.subset(np.array([3, 1]))
+    np.testing.assert_array_equal(sub.extras["lane"], sub.agent_id * 2)
+    batch = collate_windows(ws, [3, 1])
+    np.testing.assert_array_equal(batch.extras["lane"].numpy(), sub.agent_id * 2)
+    ws.save(tmp_path / "e.npz")
+    np.testing.assert_array_equal(
+        WindowSet.load(tmp_path / "e.npz").extras["lane"], ws.extras["lane"]
+    )
+    both = WindowSet.concat([ws, ws])
+    assert len(both.extras["lane"]) == 2 * ws.num_rows

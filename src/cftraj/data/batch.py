@@ -7,7 +7,7 @@ and neighbours).  Every model consumes it; :func:`to_padded` turns row tensors i
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import torch
@@ -36,6 +36,7 @@ class SceneBatch:
         window_ptr: ``(B + 1,)`` int64 row ranges.
         window_index: ``(B,)`` int64 index of each window in its WindowSet.
         dt: seconds per step.
+        extras: per-row tensors ``(N, ...)`` from :attr:`WindowSet.extras`.
     """
 
     hist: Tensor
@@ -50,6 +51,7 @@ class SceneBatch:
     window_ptr: Tensor
     window_index: Tensor
     dt: float
+    extras: dict[str, Tensor] = field(default_factory=dict)
 
     @property
     def num_windows(self) -> int:
@@ -71,7 +73,8 @@ class SceneBatch:
             for f in fields(self)
             if isinstance(getattr(self, f.name), Tensor)
         }
-        return replace(self, **moved)
+        extras = {k: v.to(device, non_blocking=non_blocking) for k, v in self.extras.items()}
+        return replace(self, **moved, extras=extras)
 
     def slot(self) -> Tensor:
         """``(N,)`` position of each row within its window (0..A_max-1)."""
@@ -121,6 +124,7 @@ def collate_windows(ws: WindowSet, windows: np.ndarray | list[int]) -> SceneBatc
         window_ptr=t(ptr),
         window_index=t(windows.copy()),
         dt=float(ws.spec.dt),
+        extras={k: t(np.ascontiguousarray(v[rows])) for k, v in ws.extras.items()},
     )
 
 

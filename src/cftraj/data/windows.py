@@ -118,7 +118,10 @@ class WindowSet:
         t_obs_frame: ``(W,)`` int64 source frame id of the last observed step.
         spec: the :class:`WindowSpec`.
         scene_names: names of the source scenes.
-        metadata: free-form (dataset, split, per-scene labels...).
+        metadata: free-form JSON-serialisable (dataset, split, per-scene labels...).
+        extras: optional per-row arrays ``(M, ...)`` a dataset adds (e.g. NGSIM grid
+            cells or maneuver labels); they follow rows through subset, concat, cache
+            and batches.
     """
 
     pos: np.ndarray
@@ -135,6 +138,7 @@ class WindowSet:
     spec: WindowSpec
     scene_names: list[str] = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def num_windows(self) -> int:
@@ -183,6 +187,7 @@ class WindowSet:
             spec=self.spec,
             scene_names=list(self.scene_names),
             metadata=dict(self.metadata),
+            extras={k: v[rows] for k, v in self.extras.items()},
         )
 
     @staticmethod
@@ -208,6 +213,7 @@ class WindowSet:
             spec=spec,
             scene_names=names,
             metadata=dict(sets[0].metadata),
+            extras={k: np.concatenate([s.extras[k] for s in sets]) for k in _common_extras(sets)},
         )
 
     # -- storage: npz with a JSON header, never pickle -------------------------------
@@ -222,6 +228,7 @@ class WindowSet:
         arrays = {
             name: getattr(self, name) for name in (*_ROW_FIELDS, "window_ptr", *_WINDOW_FIELDS)
         }
+        arrays.update({f"extra__{k}": v for k, v in self.extras.items()})
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -243,14 +250,25 @@ class WindowSet:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
             header = json.loads(data.pop("header").tobytes().decode())
+            extras = {
+                k[len("extra__") :]: data.pop(k) for k in list(data) if k.startswith("extra__")
+            }
             return cls(
                 **data,
+                extras=extras,
                 spec=WindowSpec(**header["spec"]),
                 scene_names=header["scene_names"],
                 metadata=header["metadata"],
             )
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise DataError(f"{path}: not a valid cftraj window cache: {exc}") from exc
+
+
+def _common_extras(sets: Sequence[WindowSet]) -> list[str]:
+    keys = [sorted(s.extras) for s in sets]
+    if any(k != keys[0] for k in keys):
+        raise ValueError(f"cannot concatenate window sets with different extras: {keys}")
+    return keys[0]
 
 
 def make_windows(scene: Scene, spec: WindowSpec, scene_index: int = 0) -> WindowSet:
