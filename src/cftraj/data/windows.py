@@ -14,8 +14,6 @@ with index arithmetic (:meth:`WindowSet.batch`): no Python loop over samples.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -24,6 +22,7 @@ import numpy as np
 
 from cftraj.data.scene import Scene
 from cftraj.errors import DataError
+from cftraj.io import atomic_path
 
 
 @dataclass(frozen=True)
@@ -230,17 +229,9 @@ class WindowSet:
         }
         arrays.update({f"extra__{k}": v for k, v in self.extras.items()})
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
                 np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
 
     @classmethod
     def load(cls, path: str | Path) -> WindowSet:
