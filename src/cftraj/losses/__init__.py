@@ -1,0 +1,21 @@
+"""Training losses: mixture likelihoods and divergences between mixtures."""
+
+from __future__ import annotations
+
+from cftraj.losses.gmm import (
+    diag_gaussian_log_prob,
+    gmm_kl_upper_bound,
+    kl_diag_gaussians,
+    mixture_log_prob,
+    mixture_nll,
+    pairwise_kl,
+)
+
+__all__ = [
+    "diag_gaussian_log_prob",
+    "gmm_kl_upper_bound",
+    "kl_diag_gaussians",
+    "mixture_log_prob",
+    "mixture_nll",
+    "pairwise_kl",
+]
