@@ -1,0 +1,472 @@
+"""Collision checks between agents: discs (pedestrians) and oriented boxes (vehicles).
+
+A scene is ``traj`` ``(..., N, T, 2)`` in metres with ``valid`` ``(..., N, T)`` bool; any
+leading batch dims are allowed, and padded agents are simply all-invalid. Steps are
+refined by linear interpolation before checking (TrajNet++ does the same), so two agents
+that swap sides between two steps are still caught.
+
+Two variants, as reported by TrajNet++:
+
+* prediction vs prediction: ``others=None``, every agent against the other agents' ``traj``;
+* prediction vs ground truth: ``others=gt``, agent ``i``'s ``traj`` against ``others[j]``
+  for every ``j != i`` (an agent is never compared with its own ground truth).
+
+Pairwise work is ``(..., N, N, S)`` for ``S = (T - 1) * substeps + 1`` points, so the batch is
+processed in chunks of whole scenes to keep peak memory bounded (tens of MB per chunk for
+scenes of up to ~100 agents; a single scene is never split).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from cftraj.metrics._checks import check_points, check_positive_int, mask_or_all, shape_str
+
+__all__ = [
+    "BOX_TOLERANCE",
+    "PEDESTRIAN_RADIUS",
+    "box_corners",
+    "boxes_overlap",
+    "collision_rate",
+    "colliding_agents",
+    "colliding_agents_boxes",
+    "headings_from_motion",
+    "interpolate_steps",
+]
+
+PEDESTRIAN_RADIUS = 0.1
+"""Default disc radius, metres: two pedestrians collide when centres are <= 0.2 m apart."""
+
+BOX_TOLERANCE = 1e-9
+"""Slack, metres, added to the separating-axis test so boxes that touch count as overlapping
+despite rounding. Sized for float64; in float32 positions near 1 m are only resolved to
+~1e-7 m, so exactly-touching float32 boxes are decided by rounding."""
+
+# Elements of the (chunk, N, N, S) pair tensors per chunk: ~16 MB per float32 temporary.
+_CHUNK_ELEMENTS = 1 << 22
+
+
+def interpolate_steps(
+    traj: Tensor, valid: Tensor | None, substeps: int = 2
+) -> tuple[Tensor, Tensor]:
+    """Split each step interval into ``substeps`` equal parts by linear interpolation.
+
+    With ``substeps=2`` each segment yields 3 points, endpoints included (TrajNet++'s
+    ``np.linspace(p1, p2, parts + 1)``); shared endpoints are not repeated. Original steps
+    keep their validity; an inserted point is valid iff both ends of its segment are.
+
+    Args:
+        traj: ``(..., T, 2)`` positions, metres.
+        valid: ``(..., T)`` bool; ``None`` means all valid.
+        substeps: parts per interval, >= 1 (1 returns the input unchanged).
+
+    Returns:
+        ``traj_i`` ``(..., S, 2)`` and ``valid_i`` ``(..., S)`` with ``S = (T - 1) * substeps + 1``
+        (``S = T`` when ``T <= 1``). Point ``k * substeps`` is original step ``k``.
+    """
+    check_points("traj", traj)
+    if traj.ndim < 2:
+        raise ValueError(f"traj must have shape (..., T, 2), got {shape_str(traj)}")
+    check_positive_int("substeps", substeps)
+    valid = mask_or_all("valid", valid, traj.shape[:-1], traj)
+    if traj.shape[-2] < 2 or substeps == 1:
+        return traj, valid
+    frac = torch.arange(substeps, device=traj.device, dtype=traj.dtype) / substeps
+    start = traj[..., :-1, None, :]
+    # Keep padding (possibly NaN) at an invalid end out of the original start point:
+    # start + 0 * NaN would be NaN.
+    end = torch.where(valid[..., 1:, None, None], traj[..., 1:, None, :], start)
+    points = (start + frac[:, None] * (end - start)).flatten(-3, -2)
+    traj_i = torch.cat([points, traj[..., -1:, :]], dim=-2)
+    inner_ok = valid[..., :-1, None] & ((frac == 0) | valid[..., 1:, None])
+    valid_i = torch.cat([inner_ok.flatten(-2), valid[..., -1:]], dim=-1)
+    return traj_i, valid_i
+
+
+def _interpolate_headings(heading: Tensor, substeps: int) -> Tensor:
+    """``(..., T)`` -> ``(..., S)``: original steps keep theirs, inserted points take the
+    heading of their segment's end step (the direction of travel along that segment)."""
+    if heading.shape[-1] < 2 or substeps == 1:
+        return heading
+    is_start = torch.zeros(substeps, dtype=torch.bool, device=heading.device)
+    is_start[0] = True
+    inner = torch.where(is_start, heading[..., :-1, None], heading[..., 1:, None])
+    return torch.cat([inner.flatten(-2), heading[..., -1:]], dim=-1)
+
+
+def _check_scene(
+    traj: Tensor, valid: Tensor | None, others: Tensor | None, others_valid: Tensor | None
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Validate a ``(..., N, T, 2)`` scene and resolve the defaults of ``others``."""
+    check_points("traj", traj)
+    if traj.ndim < 3:
+        raise ValueError(f"traj must have shape (..., N, T, 2), got {shape_str(traj)}")
+    valid = mask_or_all("valid", valid, traj.shape[:-1], traj)
+    if others is None:
+        if others_valid is not None:
+            raise ValueError("others_valid was given without others")
+        return traj, valid, traj, valid
+    check_points("others", others)
+    if others.shape != traj.shape:
+        raise ValueError(
+            f"others must have the shape of traj (..., N, T, 2), "
+            f"got traj {shape_str(traj)} and others {shape_str(others)}"
+        )
+    # Usually others is the ground truth the prediction is scored on, so the same mask.
+    others_valid = valid if others_valid is None else others_valid
+    others_valid = mask_or_all("others_valid", others_valid, traj.shape[:-1], traj)
+    return traj, valid, others, others_valid
+
+
+def _per_agent_in_chunks(
+    pair_hits: Callable[..., Tensor],
+    tensors: list[Tensor],
+    lead: torch.Size,
+    n_agents: int,
+    elements_per_scene: int,
+    budget: int,
+) -> Tensor:
+    """Apply ``pair_hits`` to batch chunks of ``tensors`` (each ``(B, N, ...)``) and stitch
+    the ``(b, N)`` results back to ``lead + (N,)``."""
+    n_batch = tensors[0].shape[0]
+    device = tensors[0].device
+    if n_batch == 0 or n_agents == 0:
+        return torch.zeros((*lead, n_agents), dtype=torch.bool, device=device)
+    chunk = max(1, budget // max(1, elements_per_scene))
+    parts = [pair_hits(*(x[i : i + chunk] for x in tensors)) for i in range(0, n_batch, chunk)]
+    return torch.cat(parts, dim=0).reshape(*lead, n_agents)
+
+
+def _others_mask(n_agents: int, device: torch.device) -> Tensor:
+    """``(N, N, 1)`` bool, ``False`` on the diagonal: an agent never collides with itself."""
+    return ~torch.eye(n_agents, dtype=torch.bool, device=device)[:, :, None]
+
+
+def colliding_agents(
+    traj: Tensor,
+    valid: Tensor | None,
+    radius: float = PEDESTRIAN_RADIUS,
+    others: Tensor | None = None,
+    others_valid: Tensor | None = None,
+    substeps: int = 2,
+) -> Tensor:
+    """Which agents come within ``2 * radius`` of another agent, treating agents as discs.
+
+    Agent ``i`` collides if at some (interpolated) point where both ``i`` (in ``traj``) and
+    some ``j != i`` (in ``others``, default ``traj``) are valid, their centres are at most
+    ``2 * radius`` apart. The bound is closed (``<=``, as in TrajNet++) and has no extra
+    tolerance: it is compared in the input dtype, squared on both sides.
+
+    Args:
+        traj: ``(..., N, T, 2)`` positions, metres.
+        valid: ``(..., N, T)`` bool; ``None`` means all valid.
+        radius: disc radius, metres (>= 0).
+        others: ``(..., N, T, 2)`` partner positions (e.g. ground truth); ``None`` uses ``traj``.
+        others_valid: ``(..., N, T)`` bool for ``others``; defaults to ``valid``.
+        substeps: interpolation parts per step interval (see :func:`interpolate_steps`).
+
+    Returns:
+        ``(..., N)`` bool, ``True`` for colliding agents.
+    """
+    traj, valid, others, others_valid = _check_scene(traj, valid, others, others_valid)
+    if not radius >= 0:
+        raise ValueError(f"radius must be >= 0 metres, got {radius!r}")
+    lead, n_agents = traj.shape[:-3], traj.shape[-3]
+    pos, pos_ok = interpolate_steps(traj, valid, substeps)
+    part, part_ok = interpolate_steps(others, others_valid, substeps)
+    n_points = pos.shape[-2]
+    # The threshold goes through the same dtype rounding as the distances, so a gap of
+    # exactly 2 * radius in the input dtype compares equal.
+    limit_sq = torch.tensor(2.0 * radius, dtype=traj.dtype, device=traj.device).square()
+    not_self = _others_mask(n_agents, traj.device)
+
+    def hits(a: Tensor, a_ok: Tensor, b: Tensor, b_ok: Tensor) -> Tensor:
+        # Per coordinate instead of a (b, N, N, S, 2) difference: one fewer big temporary.
+        dx = a[:, :, None, :, 0] - b[:, None, :, :, 0]
+        dy = a[:, :, None, :, 1] - b[:, None, :, :, 1]
+        close = dx.square() + dy.square() <= limit_sq
+        close &= a_ok[:, :, None] & b_ok[:, None] & not_self
+        return close.flatten(-2).any(-1)
+
+    n_batch = lead.numel()
+    flat = [
+        pos.reshape(n_batch, n_agents, n_points, 2),
+        pos_ok.reshape(n_batch, n_agents, n_points),
+        part.reshape(n_batch, n_agents, n_points, 2),
+        part_ok.reshape(n_batch, n_agents, n_points),
+    ]
+    return _per_agent_in_chunks(
+        hits, flat, lead, n_agents, n_agents * n_agents * n_points, _CHUNK_ELEMENTS
+    )
+
+
+def headings_from_motion(
+    traj: Tensor,
+    valid: Tensor | None,
+    heading0: Tensor | None = None,
+    min_step: float = 1e-3,
+) -> Tensor:
+    """Heading at each step from the direction of travel, held while the agent is stopped.
+
+    The heading at step ``t`` is the direction of the displacement ``t-1 -> t``. Where that
+    displacement is unavailable because step ``t - 1`` is missing (``t = 0``, or the first
+    step after a gap) the displacement ``t -> t+1`` is used instead. A displacement shorter
+    than ``min_step`` (or with a missing end) carries no direction: the last heading is
+    held, and before the first usable motion the heading is ``heading0`` (default 0).
+
+    Args:
+        traj: ``(..., N, T, 2)`` positions, metres (any ``(..., T, 2)`` works).
+        valid: ``(..., N, T)`` bool; ``None`` means all valid.
+        heading0: ``(..., N)`` radians, heading before any motion (broadcastable);
+            ``None`` means 0.
+        min_step: shortest displacement, metres, that defines a direction.
+
+    Returns:
+        ``(..., N, T)`` radians in ``(-pi, pi]``, counter-clockwise from +x (``heading0`` is
+        passed through as given). Values at invalid steps are filler.
+    """
+    check_points("traj", traj)
+    if traj.ndim < 2:
+        raise ValueError(f"traj must have shape (..., T, 2), got {shape_str(traj)}")
+    valid = mask_or_all("valid", valid, traj.shape[:-1], traj)
+    lead, n_steps = traj.shape[:-2], traj.shape[-2]
+    if heading0 is None:
+        start = torch.zeros(lead, dtype=traj.dtype, device=traj.device)
+    else:
+        start = _broadcast_param("heading0", heading0, lead, traj)
+    if n_steps < 2:
+        return start[..., None].expand(*lead, n_steps).clone()
+
+    step = traj[..., 1:, :] - traj[..., :-1, :]
+    step_ok = valid[..., 1:] & valid[..., :-1]
+    pad_xy = torch.zeros_like(traj[..., :1, :])
+    pad_ok = torch.zeros_like(valid[..., :1])
+    arrive, arrive_ok = torch.cat([pad_xy, step], -2), torch.cat([pad_ok, step_ok], -1)
+    leave, leave_ok = torch.cat([step, pad_xy], -2), torch.cat([step_ok, pad_ok], -1)
+    disp = torch.where(arrive_ok[..., None], arrive, leave)
+    moving = (arrive_ok | leave_ok) & (torch.linalg.vector_norm(disp, dim=-1) >= min_step)
+    raw = torch.atan2(disp[..., 1], disp[..., 0])
+
+    # Forward fill: index of the latest moving step at or before t (-1 if none yet).
+    steps = torch.arange(n_steps, device=traj.device)
+    last = torch.where(moving, steps, -1).cummax(dim=-1).values
+    held = raw.gather(-1, last.clamp_min(0))
+    return torch.where(last >= 0, held, start[..., None])
+
+
+def _broadcast_param(name: str, value: Tensor | float, shape: torch.Size, like: Tensor) -> Tensor:
+    """Broadcast a per-agent parameter to ``shape`` in the dtype/device of ``like``."""
+    value = torch.as_tensor(value, dtype=like.dtype, device=like.device)
+    try:
+        return torch.broadcast_to(value, shape)
+    except RuntimeError as exc:
+        raise ValueError(
+            f"{name} of shape {shape_str(value)} does not broadcast to {tuple(shape)}"
+        ) from exc
+
+
+def box_corners(center: Tensor, heading: Tensor, length: Tensor, width: Tensor) -> Tensor:
+    """Corners of oriented rectangles, counter-clockwise from front-right.
+
+    Args:
+        center: ``(..., 2)`` box centres, metres.
+        heading: ``(...)`` radians, direction of the length axis, counter-clockwise from +x.
+        length: ``(...)`` extent along the heading, metres.
+        width: ``(...)`` extent across it, metres. All broadcast together.
+
+    Returns:
+        ``(..., 4, 2)`` corners: front-right, front-left, rear-left, rear-right.
+    """
+    check_points("center", center)
+    heading, length, width = (
+        torch.as_tensor(v, dtype=center.dtype, device=center.device)
+        for v in (heading, length, width)
+    )
+    cos, sin = torch.cos(heading), torch.sin(heading)
+    fwd = torch.stack([cos, sin], -1) * (length / 2)[..., None]
+    left = torch.stack([-sin, cos], -1) * (width / 2)[..., None]
+    offsets = torch.stack([fwd - left, fwd + left, -fwd + left, -fwd - left], dim=-2)
+    return center[..., None, :] + offsets
+
+
+def boxes_overlap(
+    center_a: Tensor,
+    heading_a: Tensor,
+    length_a: Tensor,
+    width_a: Tensor,
+    center_b: Tensor,
+    heading_b: Tensor,
+    length_b: Tensor,
+    width_b: Tensor,
+    tol: float = BOX_TOLERANCE,
+) -> Tensor:
+    """Whether oriented rectangles A and B overlap, by the separating axis theorem.
+
+    Two convex polygons are disjoint iff their projections are disjoint on one of their
+    edge normals; for two rectangles those are the 4 box axes, so the test is exact.
+    Boxes are closed sets: touching counts as overlap, with ``tol`` metres of slack
+    (see :data:`BOX_TOLERANCE`). NaN inputs give ``False``.
+
+    Args:
+        center_a, center_b: ``(..., 2)`` centres, metres.
+        heading_a, heading_b: ``(...)`` radians, counter-clockwise from +x.
+        length_a, length_b: ``(...)`` extents along the heading, metres (>= 0).
+        width_a, width_b: ``(...)`` extents across the heading, metres (>= 0).
+        tol: slack, metres.
+
+    Returns:
+        ``(...)`` bool, the broadcast of all inputs (centres without their last dim).
+    """
+    check_points("center_a", center_a)
+    check_points("center_b", center_b)
+    heading_a, length_a, width_a, heading_b, length_b, width_b = (
+        torch.as_tensor(v, dtype=center_a.dtype, device=center_a.device)
+        for v in (heading_a, length_a, width_a, heading_b, length_b, width_b)
+    )
+    shapes = [center_a.shape[:-1], center_b.shape[:-1]]
+    shapes += [v.shape for v in (heading_a, length_a, width_a, heading_b, length_b, width_b)]
+    try:
+        torch.broadcast_shapes(*shapes)
+    except RuntimeError as exc:
+        raise ValueError(
+            "box arguments do not broadcast: shapes (centres without the xy dim, then "
+            f"heading/length/width of a and b) {[tuple(x) for x in shapes]}"
+        ) from exc
+    dx = center_b[..., 0] - center_a[..., 0]
+    dy = center_b[..., 1] - center_a[..., 1]
+    cos_a, sin_a = torch.cos(heading_a), torch.sin(heading_a)
+    cos_b, sin_b = torch.cos(heading_b), torch.sin(heading_b)
+    # |cos| and |sin| of the relative rotation give each box's projected half-extent
+    # on the other's axes.
+    c = (cos_a * cos_b + sin_a * sin_b).abs()
+    s = (sin_a * cos_b - cos_a * sin_b).abs()
+    la, wa, lb, wb = length_a / 2, width_a / 2, length_b / 2, width_b / 2
+    # "<=" rather than "not >": a NaN anywhere then means no overlap.
+    on_a_len = (dx * cos_a + dy * sin_a).abs() <= la + lb * c + wb * s + tol
+    on_a_wid = (dy * cos_a - dx * sin_a).abs() <= wa + lb * s + wb * c + tol
+    on_b_len = (dx * cos_b + dy * sin_b).abs() <= lb + la * c + wa * s + tol
+    on_b_wid = (dy * cos_b - dx * sin_b).abs() <= wb + la * s + wa * c + tol
+    return on_a_len & on_a_wid & on_b_len & on_b_wid
+
+
+def colliding_agents_boxes(
+    traj: Tensor,
+    valid: Tensor | None,
+    length: Tensor | float,
+    width: Tensor | float,
+    heading0: Tensor | None = None,
+    others: Tensor | None = None,
+    others_valid: Tensor | None = None,
+    substeps: int = 2,
+) -> Tensor:
+    """Which agents' oriented boxes overlap another agent's box at some (interpolated) point.
+
+    Boxes are centred on the positions, oriented by :func:`headings_from_motion` (computed
+    separately for ``traj`` and ``others``, both starting from ``heading0``); an
+    interpolated point takes the heading of its segment's end step. Pairing (``j != i``,
+    ``others``) is as in :func:`colliding_agents`; agent ``j``'s box in ``others`` uses
+    ``length[..., j]`` and ``width[..., j]``.
+
+    Args:
+        traj: ``(..., N, T, 2)`` positions, metres.
+        valid: ``(..., N, T)`` bool; ``None`` means all valid.
+        length: ``(..., N)`` box lengths along the heading, metres (broadcastable).
+        width: ``(..., N)`` box widths, metres (broadcastable).
+        heading0: ``(..., N)`` radians, heading before any motion; ``None`` means 0.
+        others: ``(..., N, T, 2)`` partner positions; ``None`` uses ``traj``.
+        others_valid: ``(..., N, T)`` bool for ``others``; defaults to ``valid``.
+        substeps: interpolation parts per step interval.
+
+    Returns:
+        ``(..., N)`` bool, ``True`` for colliding agents.
+    """
+    given_others = others is not None
+    traj, valid, others, others_valid = _check_scene(traj, valid, others, others_valid)
+    check_positive_int("substeps", substeps)
+    lead, n_agents = traj.shape[:-3], traj.shape[-3]
+    length = _broadcast_param("length", length, traj.shape[:-2], traj)
+    width = _broadcast_param("width", width, traj.shape[:-2], traj)
+
+    heading = headings_from_motion(traj, valid, heading0)
+    heading_o = headings_from_motion(others, others_valid, heading0) if given_others else heading
+    pos, pos_ok = interpolate_steps(traj, valid, substeps)
+    part, part_ok = interpolate_steps(others, others_valid, substeps)
+    head = _interpolate_headings(heading, substeps)
+    head_o = _interpolate_headings(heading_o, substeps)
+    n_points = pos.shape[-2]
+    not_self = _others_mask(n_agents, traj.device)
+
+    def hits(
+        a: Tensor,
+        ha: Tensor,
+        a_ok: Tensor,
+        b: Tensor,
+        hb: Tensor,
+        b_ok: Tensor,
+        lg: Tensor,
+        wd: Tensor,
+    ) -> Tensor:
+        # Agent i along dim 1 (its own box), partner j along dim 2 (j's box in others).
+        # Boxes can only overlap if their circumscribed circles do; that cheap test on the
+        # full (b, N, N, S) grid leaves the separating-axis test to the few close pairs.
+        # The filter's slack only has to be generous: the exact test decides.
+        reach = torch.hypot(lg, wd) / 2
+        reach_pair = (reach[:, :, None] + reach[:, None, :]) * (1 + 1e-5) + 2 * BOX_TOLERANCE
+        dx = b[:, None, :, :, 0] - a[:, :, None, :, 0]
+        dy = b[:, None, :, :, 1] - a[:, :, None, :, 1]
+        near = dx.square() + dy.square() <= reach_pair[..., None].square()
+        near &= a_ok[:, :, None] & b_ok[:, None] & not_self
+        bi, i, j, k = near.nonzero(as_tuple=True)
+        overlap = boxes_overlap(
+            a[bi, i, k],
+            ha[bi, i, k],
+            lg[bi, i],
+            wd[bi, i],
+            b[bi, j, k],
+            hb[bi, j, k],
+            lg[bi, j],
+            wd[bi, j],
+        )
+        out = torch.zeros(a.shape[:2], dtype=torch.bool, device=a.device)
+        out[bi[overlap], i[overlap]] = True
+        return out
+
+    n_batch = lead.numel()
+    flat = [
+        pos.reshape(n_batch, n_agents, n_points, 2),
+        head.reshape(n_batch, n_agents, n_points),
+        pos_ok.reshape(n_batch, n_agents, n_points),
+        part.reshape(n_batch, n_agents, n_points, 2),
+        head_o.reshape(n_batch, n_agents, n_points),
+        part_ok.reshape(n_batch, n_agents, n_points),
+        length.reshape(n_batch, n_agents),
+        width.reshape(n_batch, n_agents),
+    ]
+    return _per_agent_in_chunks(
+        hits, flat, lead, n_agents, n_agents * n_agents * n_points, _CHUNK_ELEMENTS
+    )
+
+
+def collision_rate(colliding: Tensor, focal: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """Counts behind a collision rate: colliding focal agents and focal agents.
+
+    Returned as counts, not a ratio, so batches combine exactly:
+    ``rate = sum(n_colliding) / sum(n_focal)``.
+
+    Args:
+        colliding: ``(..., N)`` bool, e.g. from :func:`colliding_agents`.
+        focal: ``(..., N)`` bool, the agents being scored (e.g. the primary pedestrian, or
+            all valid agents); ``None`` means every agent.
+
+    Returns:
+        ``n_colliding`` and ``n_focal``, int64 scalars.
+    """
+    if not isinstance(colliding, Tensor) or colliding.dtype != torch.bool:
+        raise ValueError(
+            f"colliding must be a bool tensor, got {getattr(colliding, 'dtype', type(colliding))}"
+        )
+    focal = mask_or_all("focal", focal, colliding.shape, colliding)
+    return (colliding & focal).sum(), focal.sum()
