@@ -1,0 +1,48 @@
+"""The ``cftraj`` command line.
+
+Bad arguments or data end in one line on stderr (``cftraj: error: ...``) and exit
+code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from cftraj import __version__
+from cftraj.errors import CftrajError
+
+#: Modules under ``cftraj.commands``; each has ``add_parser(subparsers)`` that sets
+#: ``func`` to a callable taking the parsed arguments and returning an exit code.
+COMMANDS: tuple[str, ...] = ("evaluate",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cftraj",
+        description="Congestion-aware, collision-free multi-agent trajectory prediction.",
+    )
+    parser.add_argument("--version", action="version", version=f"cftraj {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"cftraj.commands.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except CftrajError as exc:
+        print(f"cftraj: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cftraj: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

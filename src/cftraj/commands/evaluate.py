@@ -1,0 +1,83 @@
+"""``cftraj evaluate``: metrics of a model on a dataset split, as a table and JSON."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from cftraj.errors import CftrajError
+from cftraj.io import check_writable, write_json_atomic
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate a model on a dataset split and write JSON metrics",
+        description="Evaluate a model on a dataset's test split: ADE/FDE, RMSE by horizon, "
+        "NLL where the model gives a distribution, and collision rates (prediction vs "
+        "prediction, prediction vs ground truth, and the ground truth's own rate).",
+    )
+    p.add_argument("--model", required=True, help="registry name, e.g. cv")
+    p.add_argument("--dataset", required=True, help="dataset name, e.g. ethucy")
+    p.add_argument("--data-dir", required=True, type=Path, help="folder (or file) of the data")
+    p.add_argument(
+        "--split", default=None, help="evaluation split; 'all' evaluates each and averages"
+    )
+    p.add_argument("--out", type=Path, default=None, help="write the JSON result here")
+    p.add_argument("--batch-size", type=int, default=128, help="windows per batch (default 128)")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.data.registry import get_dataset
+    from cftraj.evaluate import average_results, evaluate_windows
+    from cftraj.models import create_predictor
+    from cftraj.viz.progress import progress_bar
+    from cftraj.viz.tables import print_results
+
+    info = get_dataset(args.dataset)
+    split = args.split or info.default_split
+    splits = list(info.splits) if split == "all" else [split]
+    for s in splits:
+        if s not in info.splits:
+            raise CftrajError(
+                f"unknown split {s!r} for dataset {info.name}; choose from "
+                f"{', '.join(info.splits)} or all"
+            )
+    if args.batch_size < 1:
+        raise CftrajError("--batch-size must be at least 1")
+    if args.out is not None:
+        check_writable(args.out)
+    if not args.data_dir.exists():
+        raise CftrajError(f"{args.data_dir}: no such file or folder")
+    predictor = create_predictor(args.model)
+    entries = []
+    for s in splits:
+        ws = info.load(args.data_dir, s, "test")
+        with progress_bar(f"{args.model} on {info.name}/{s}", total=ws.num_windows) as advance:
+            n, metrics = evaluate_windows(
+                predictor,
+                ws,
+                horizons=info.horizons,
+                geometry=info.collision,
+                batch_size=args.batch_size,
+                device=args.device,
+                progress=advance,
+            )
+        entries.append(
+            {
+                "model": args.model,
+                "dataset": info.name,
+                "split": s,
+                "n_trajectories": n,
+                "metrics": metrics,
+            }
+        )
+    if len(entries) > 1:
+        entries.append(average_results(entries))
+    print_results(entries)
+    if args.out is not None:
+        write_json_atomic(args.out, entries if split == "all" else entries[0])
+        print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,210 @@
+"""Evaluate a predictor on a window set: displacement errors, NLL and collision rates.
+
+The result follows one JSON schema used by ``cftraj evaluate`` and every report::
+
+    {"model", "dataset", "split", "n_trajectories",
+     "metrics": {"ade", "fde", "rmse": {"1.0": ...}, "nll", "min_ade", "min_fde",
+                 "collision_rate": {"pred_pred", "pred_gt", "gt"}}}
+
+Displacements are metres; collision rates are fractions (0..1) of the evaluated
+(agent, window) trajectories; NLL is nats per (agent, step).  Keys that do not apply
+(NLL for a point predictor, best-of-k without samples) are omitted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from cftraj.data.batch import SceneBatch, collate_windows
+from cftraj.data.registry import CollisionGeometry
+from cftraj.data.windows import WindowSet
+from cftraj.metrics import (
+    ADE,
+    FDE,
+    CollisionRate,
+    GaussianNLL,
+    MinADE,
+    MinFDE,
+    RMSEPerStep,
+    colliding_agents,
+    colliding_agents_boxes,
+    headings_from_motion,
+    rmse_at_horizons,
+)
+from cftraj.models.base import Prediction, Predictor
+
+COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
+
+
+def iter_batches(ws: WindowSet, batch_size: int) -> Iterator[SceneBatch]:
+    """Consecutive windows in batches of ``batch_size`` windows."""
+    for start in range(0, ws.num_windows, batch_size):
+        yield collate_windows(ws, np.arange(start, min(start + batch_size, ws.num_windows)))
+
+
+def batch_collisions(
+    batch: SceneBatch, pred: Tensor, geometry: CollisionGeometry
+) -> dict[str, Tensor]:
+    """Per-row collision flags of one batch, each kind ``(N,)`` bool.
+
+    ``pred_pred``: a row's prediction against the other rows' predictions;
+    ``pred_gt``: against the other rows' ground-truth futures (where those are valid);
+    ``gt``: the ground-truth futures among themselves, the reference rate.
+    Predictions exist for every row over the whole horizon.
+    """
+    slot = batch.slot()
+    mask = batch.agent_mask()  # (B, A)
+    n_fut = pred.shape[1]
+    pad = lambda x, fill=0: batch.padded(x, fill)  # noqa: E731
+    p, g = pad(pred), pad(batch.fut)
+    p_ok = mask[..., None].expand(-1, -1, n_fut)
+    g_ok = pad(batch.fut_valid, False)
+    pairs = {
+        "pred_pred": (p, p_ok, p, p_ok),
+        "pred_gt": (p, p_ok, g, g_ok),
+        "gt": (g, g_ok, g, g_ok),
+    }
+    out: dict[str, Tensor] = {}
+    if geometry.kind == "circle":
+        for kind, (a, a_ok, b, b_ok) in pairs.items():
+            hit = colliding_agents(a, a_ok, geometry.radius, others=b, others_valid=b_ok)
+            out[kind] = hit[batch.window, slot]
+    else:
+        length, width = pad(batch.extent[:, 0]), pad(batch.extent[:, 1])
+        h0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
+        heading0 = pad(h0)
+        for kind, (a, a_ok, b, b_ok) in pairs.items():
+            hit = colliding_agents_boxes(
+                a, a_ok, length, width, heading0=heading0, others=b, others_valid=b_ok
+            )
+            out[kind] = hit[batch.window, slot]
+    return out
+
+
+class Evaluator:
+    """Streaming accumulation of every metric over batches (exact sums and counts)."""
+
+    def __init__(
+        self, n_fut: int, dt: float, horizons: Sequence[float], geometry: CollisionGeometry
+    ):
+        self.dt, self.horizons, self.geometry = dt, tuple(horizons), geometry
+        self.rmse = RMSEPerStep(n_fut)
+        self.ade, self.fde = ADE(), FDE()
+        self.nll = GaussianNLL()
+        self.min_ade, self.min_fde = MinADE(), MinFDE()
+        self.collisions = {k: CollisionRate() for k in COLLISION_KINDS}
+        self.n_trajectories = 0
+        self.has_gaussian = self.has_samples = False
+        self.k: int | None = None
+
+    def update(self, batch: SceneBatch, prediction: Prediction) -> None:
+        f = batch.focal
+        gt, gt_ok = batch.fut[f], batch.fut_valid[f]
+        mean = prediction.mean
+        bad_rows = ~torch.isfinite(mean).flatten(1).all(1)
+        if bad_rows.any():
+            bad = int(batch.window_index[batch.window[bad_rows][0]])
+            raise FloatingPointError(f"the model predicted NaN/inf for window {bad}")
+        self.n_trajectories += int(f.sum())
+        self.rmse.update(mean[f], gt, gt_ok)
+        self.ade.update(mean[f], gt, gt_ok)
+        self.fde.update(mean[f], gt, gt_ok)
+        if prediction.gaussian is not None:
+            self.has_gaussian = True
+            self.nll.update(prediction.gaussian[f], gt, gt_ok)
+        if prediction.samples is not None:
+            self.has_samples = True
+            self.k = int(prediction.samples.shape[1])
+            self.min_ade.update(prediction.samples[f], gt, gt_ok)
+            self.min_fde.update(prediction.samples[f], gt, gt_ok)
+        for kind, hit in batch_collisions(batch, mean, self.geometry).items():
+            self.collisions[kind].update(hit, f)
+
+    def compute(self) -> dict[str, Any]:
+        rmse_steps = self.rmse.compute()
+        metrics: dict[str, Any] = {
+            "ade": _num(self.ade.compute()),
+            "fde": _num(self.fde.compute()),
+            "rmse": {
+                f"{h:.1f}": _num(v)
+                for h, v in rmse_at_horizons(rmse_steps, self.dt, self.horizons).items()
+            },
+        }
+        if self.has_gaussian:
+            metrics["nll"] = _num(self.nll.compute())
+        if self.has_samples:
+            metrics["min_ade"] = _num(self.min_ade.compute())
+            metrics["min_fde"] = _num(self.min_fde.compute())
+            metrics["k"] = self.k
+            metrics["best_of_k"] = "per agent"
+        metrics["collision_rate"] = {k: _num(m.compute()) for k, m in self.collisions.items()}
+        return metrics
+
+
+def _num(x: Tensor | float) -> float | None:
+    """JSON-safe float: an undefined metric (no valid sample) becomes null, not NaN."""
+    v = float(x)
+    return None if math.isnan(v) else v
+
+
+@torch.no_grad()
+def evaluate_windows(
+    predictor: Predictor,
+    ws: WindowSet,
+    *,
+    horizons: Sequence[float],
+    geometry: CollisionGeometry,
+    batch_size: int = 128,
+    device: str | torch.device = "cpu",
+    progress: Any = None,
+) -> tuple[int, dict[str, Any]]:
+    """Run ``predictor`` over all windows; returns (n_trajectories, metrics dict).
+
+    ``progress`` is an optional callable taking the number of windows just done.
+    """
+    ev = Evaluator(ws.spec.n_fut, ws.spec.dt, horizons, geometry)
+    for batch in iter_batches(ws, batch_size):
+        batch = batch.to(device)
+        ev.update(batch, _to_cpu(predictor.predict(batch)))
+        if progress is not None:
+            progress(batch.num_windows)
+    return ev.n_trajectories, ev.compute()
+
+
+def _to_cpu(p: Prediction) -> Prediction:
+    return Prediction(
+        mean=p.mean.float().cpu(),
+        gaussian=None if p.gaussian is None else p.gaussian.float().cpu(),
+        samples=None if p.samples is None else p.samples.float().cpu(),
+    )
+
+
+def average_results(entries: Sequence[dict[str, Any]], split: str = "average") -> dict[str, Any]:
+    """Unweighted mean over splits of every metric (the ETH/UCY convention: the average
+    of the five scenes' numbers); ``n_trajectories`` is the total."""
+
+    def mean_of(values: list[Any]) -> Any:
+        if all(isinstance(v, dict) for v in values):
+            keys = set.intersection(*(set(v) for v in values))
+            return {k: mean_of([v[k] for v in values]) for k in sorted(keys)}
+        nums = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        if len({str(v) for v in values}) == 1:
+            return values[0]
+        if len(nums) != len(values):
+            return None
+        return float(np.mean(nums))
+
+    first = entries[0]
+    return {
+        "model": first["model"],
+        "dataset": first["dataset"],
+        "split": split,
+        "n_trajectories": int(sum(e["n_trajectories"] for e in entries)),
+        "metrics": mean_of([e["metrics"] for e in entries]),
+    }

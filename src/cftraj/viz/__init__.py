@@ -1,0 +1,1 @@
+"""Terminal tables, progress bars and figures."""

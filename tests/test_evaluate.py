@@ -1,0 +1,117 @@
+"""Evaluation glue: collision kinds, JSON schema, averaging, and the CLI's errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cftraj.cli import main
+from cftraj.data.registry import CollisionGeometry
+from cftraj.data.scene import scene_from_table
+from cftraj.data.windows import WindowSpec, make_windows
+from cftraj.evaluate import average_results, evaluate_windows
+from cftraj.models import create_predictor
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "ethucy"
+
+
+def head_on_scene() -> pd.DataFrame:
+    """Two walkers approach head-on, then both stop 1 m apart (ground truth never touches).
+
+    Constant velocity keeps them walking, so their predictions meet at x = 5.
+    A third, far away, walks in parallel and never collides.
+    """
+    rows = []
+    for f in range(6):
+        a = min(f, 4) * 1.0  # walks +x until frame 4, then stands
+        rows += [(f, 1, a, 0.0), (f, 2, 9.0 - a, 0.0), (f, 3, a, 50.0)]
+    return pd.DataFrame(rows, columns=["frame", "agent_id", "x", "y"])
+
+
+def test_collision_kinds_on_hand_built_scene() -> None:
+    scene = scene_from_table(head_on_scene(), 1.0)
+    ws = make_windows(scene, WindowSpec(dt=1.0, n_hist=3, n_fut=3))  # one window, t_obs=2
+    assert ws.num_windows == 1 and ws.num_focal == 3
+    n, m = evaluate_windows(
+        create_predictor("cv"), ws, horizons=(1.0, 3.0), geometry=CollisionGeometry("circle", 0.1)
+    )
+    assert n == 3
+    cr = m["collision_rate"]
+    # Predictions: agents 1 and 2 meet (x=2+k, x=7-k cross at k=2.5); 3 is alone.
+    assert cr["pred_pred"] == pytest.approx(2 / 3)
+    # Ground truth: they stop at x=4 and x=5, 1 m apart: no collision.
+    assert cr["gt"] == 0.0
+    # Agent 1's prediction reaches x=5 at k=3, where agent 2 really stands: and vice versa.
+    assert cr["pred_gt"] == pytest.approx(2 / 3)
+    assert set(m["rmse"]) == {"1.0", "3.0"}
+
+
+def test_average_results_is_unweighted_mean() -> None:
+    a = {
+        "model": "cv",
+        "dataset": "d",
+        "split": "a",
+        "n_trajectories": 1,
+        "metrics": {"ade": 1.0, "rmse": {"1.0": 2.0}, "collision_rate": {"gt": 0.0}},
+    }
+    b = {
+        "model": "cv",
+        "dataset": "d",
+        "split": "b",
+        "n_trajectories": 3,
+        "metrics": {"ade": 3.0, "rmse": {"1.0": 4.0}, "collision_rate": {"gt": 0.5}},
+    }
+    avg = average_results([a, b])
+    assert avg["split"] == "average" and avg["n_trajectories"] == 4
+    assert avg["metrics"] == {"ade": 2.0, "rmse": {"1.0": 3.0}, "collision_rate": {"gt": 0.25}}
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="ETH/UCY not at ../shared/data/ethucy")
+def test_cli_evaluate_writes_schema(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    rc = main(
+        [
+            "evaluate",
+            "--model",
+            "cv",
+            "--dataset",
+            "ethucy",
+            "--data-dir",
+            str(DATA),
+            "--split",
+            "zara1",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert {"model", "dataset", "split", "n_trajectories", "metrics"} <= set(res)
+    assert res["split"] == "zara1" and res["n_trajectories"] > 0
+    assert set(res["metrics"]["collision_rate"]) == {"pred_pred", "pred_gt", "gt"}
+    assert all(v > 0 for v in res["metrics"]["rmse"].values())
+    assert "zara1" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "nope", "--dataset", "ethucy", "--data-dir", "."], "unknown model 'nope'"),
+        (["--model", "cv", "--dataset", "nope", "--data-dir", "."], "unknown dataset 'nope'"),
+        (["--model", "cv", "--dataset", "ethucy", "--data-dir", "/nonexistent"], "no such file"),
+        (
+            ["--model", "cv", "--dataset", "ethucy", "--data-dir", ".", "--split", "x"],
+            "unknown split 'x'",
+        ),
+        (["--model", "cv", "--dataset", "ethucy", "--data-dir", "."], "not an ETH/UCY folder"),
+    ],
+)
+def test_cli_errors_are_one_line(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["evaluate", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
