@@ -17,7 +17,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "NLL where the model gives a distribution, and collision rates (prediction vs "
         "prediction, prediction vs ground truth, and the ground truth's own rate).",
     )
-    p.add_argument("--model", required=True, help="registry name, e.g. cv")
+    p.add_argument("--model", default=None, help="registry name, e.g. cv (or the checkpoint's)")
+    p.add_argument(
+        "--checkpoint", type=Path, default=None, help="run folder of a trained model (cftraj train)"
+    )
     p.add_argument("--dataset", required=True, help="dataset name, e.g. ethucy")
     p.add_argument("--data-dir", required=True, type=Path, help="folder (or file) of the data")
     p.add_argument(
@@ -32,7 +35,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cftraj.data.registry import get_dataset
     from cftraj.evaluate import average_results, evaluate_windows
-    from cftraj.models import create_predictor
     from cftraj.viz.progress import progress_bar
     from cftraj.viz.tables import print_results
 
@@ -51,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.out)
     if not args.data_dir.exists():
         raise CftrajError(f"{args.data_dir}: no such file or folder")
-    predictor = create_predictor(args.model)
+    predictor = _predictor(args)
+    args.model = predictor.name or args.model
     entries = []
     for s in splits:
         ws = info.load(args.data_dir, s, "test")
@@ -81,3 +84,20 @@ def run(args: argparse.Namespace) -> int:
         write_json_atomic(args.out, entries if split == "all" else entries[0])
         print(f"wrote {args.out}")
     return 0
+
+
+def _predictor(args: argparse.Namespace):
+    """The model to evaluate: a trained one from ``--checkpoint`` or a registered one."""
+    from cftraj.models import create_predictor
+    from cftraj.models.learned import load_predictor
+
+    if args.checkpoint is not None:
+        predictor = load_predictor(args.checkpoint)
+        if args.model is not None and args.model != predictor.name:
+            raise CftrajError(
+                f"--model {args.model} but {args.checkpoint} holds a {predictor.name} model"
+            )
+        return predictor
+    if args.model is None:
+        raise CftrajError("give --model NAME (and --checkpoint RUN_DIR for a trained model)")
+    return create_predictor(args.model)

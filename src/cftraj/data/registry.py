@@ -8,7 +8,7 @@ oriented boxes for vehicles).  Adding a dataset means one module and one entry h
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -39,6 +39,8 @@ class DatasetInfo:
         horizons: seconds after the last observation at which RMSE is reported.
         collision: the collision geometry.
         load: ``(data_dir, split, part) -> WindowSet`` with part in train/val/test.
+        grid: keyword arguments of the neighbour grid models pool over
+            (:class:`cftraj.models.components.grid.GridSpec`).
     """
 
     name: str
@@ -47,6 +49,7 @@ class DatasetInfo:
     horizons: tuple[float, ...]
     collision: CollisionGeometry
     load: Callable[[Path, str, str], WindowSet]
+    grid: dict = field(default_factory=dict)
 
 
 def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
@@ -64,6 +67,8 @@ DATASETS: dict[str, DatasetInfo] = {
         horizons=(1.2, 2.4, 3.6, 4.8),
         collision=CollisionGeometry("circle", 0.1),
         load=_ethucy_load,
+        # Pedestrians: a 9 x 9 grid of 0.8 m cells (7.2 m square) around each agent.
+        grid={"kind": "metric", "n_lon": 9, "n_lat": 9, "cell_size": 0.8},
     ),
 }
 

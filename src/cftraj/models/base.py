@@ -74,6 +74,10 @@ def create_predictor(name: str, **kwargs: Any) -> Predictor:
     """Instantiate a registered predictor."""
     _load_builtin()
     if name not in _REGISTRY:
+        from cftraj.models.learned import available_models
+
+        if name in available_models():
+            raise CftrajError(f"model {name!r} is trained: pass --checkpoint RUN_DIR")
         raise CftrajError(f"unknown model {name!r}; available: {', '.join(sorted(_REGISTRY))}")
     return _REGISTRY[name](**kwargs)
 

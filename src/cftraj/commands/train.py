@@ -1,0 +1,88 @@
+"""``cftraj train MODEL``: train any learned model (the teacher included) on a dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cftraj.errors import CftrajError
+
+
+def _devices(value: str) -> int | str:
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--devices takes a number or 'auto', not {value!r}"
+        ) from None
+    if n < 1:
+        raise argparse.ArgumentTypeError("--devices must be >= 1")
+    return n
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train a model (teacher, cf-lstm or a baseline) and save it to a run folder",
+        description="Train a model with its packaged defaults (cftraj/configs/MODEL.yaml), "
+        "optionally overridden by --config FILE and --set KEY=VALUE. Running the same "
+        "command again resumes an interrupted run.",
+    )
+    p.add_argument("model", help="teacher, cf-lstm, v-lstm, s-lstm, cs-lstm, s-gan or vae")
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--data-dir", required=True, type=Path)
+    p.add_argument("--split", default=None, help="dataset split (e.g. the ETH/UCY test scene)")
+    p.add_argument("--out", required=True, type=Path, help="run folder")
+    p.add_argument(
+        "--teacher", type=Path, default=None, help="trained teacher run folder (cf-lstm)"
+    )
+    p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one setting, e.g. --set train.lr=3e-3 --set model.pooling=social",
+    )
+    p.add_argument("--seed", type=int, default=None, help="shortcut for --set train.seed=S")
+    p.add_argument(
+        "--max-epochs", type=int, default=None, help="shortcut for --set train.max_epochs=N"
+    )
+    p.add_argument("--accelerator", default="cpu", help="cpu, gpu or auto (Lightning)")
+    p.add_argument("--devices", type=_devices, default=1, help="processes/devices (Lightning)")
+    p.add_argument("--strategy", default="auto", help="e.g. ddp for several devices")
+    p.add_argument("--num-nodes", type=int, default=1)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.config import merge, parse_overrides
+    from cftraj.train.run import train
+
+    overrides = parse_overrides(args.set)
+    if args.seed is not None:
+        overrides = merge(overrides, {"train": {"seed": args.seed}})
+    if args.max_epochs is not None:
+        overrides = merge(overrides, {"train": {"max_epochs": args.max_epochs}})
+    if args.num_nodes < 1:
+        raise CftrajError("--num-nodes must be >= 1")
+    out = train(
+        args.model,
+        args.dataset,
+        args.data_dir,
+        args.out,
+        split=args.split,
+        config_file=args.config,
+        overrides=overrides,
+        teacher=args.teacher,
+        accelerator=args.accelerator,
+        devices=args.devices,
+        strategy=args.strategy,
+        num_nodes=args.num_nodes,
+        progress=sys.stderr.isatty(),
+    )
+    print(f"run folder: {out}")
+    return 0

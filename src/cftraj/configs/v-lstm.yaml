@@ -1,0 +1,9 @@
+# V-LSTM defaults: encoder-decoder LSTM on each agent's own history.
+model:
+  hidden_dim: 128
+  decoder_dim: 128
+train:
+  lr: 0.001
+  batch_size: 32
+  max_epochs: 20
+  patience: 5

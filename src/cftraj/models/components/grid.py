@@ -1,0 +1,176 @@
+"""Neighbour occupancy grids: which other rows of a window fall in which cell.
+
+Two layouts share one output, a list of ``P`` (focal row, neighbour row, cell) pairs
+that the pooling modules scatter into a ``(N, cells, D)`` social tensor:
+
+* ``metric``: ``n_lon x n_lat`` square cells of ``cell_size`` metres centred on every
+  row's last observed position, in a frame aligned with its heading (direction of its
+  last observed displacement, +x if it did not move).  ``lon`` runs along the heading,
+  ``lat`` to its left (a right-handed frame); index 0 is the farthest-behind row and
+  the farthest-right column.  Every row gets a grid: predictions are made for all rows.
+* ``lane``: the NGSIM 13 x 3 lane grid, whose cell of each neighbour row relative to
+  its window's ego (the window's first row) is precomputed by the dataset adapter in
+  ``batch.extras["grid_cell"]`` (``-1`` for the ego and for rows outside the grid).
+  Only the ego gets a grid.
+
+Cells are flattened as ``cell = lat * n_lon + lon`` in both layouts, so
+``lon = cell % n_lon`` and ``lat = cell // n_lon``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import torch
+from torch import Tensor
+
+from cftraj.data.batch import SceneBatch
+from cftraj.models.components.frames import last_heading, last_position
+
+__all__ = [
+    "LANE_GRID_CELL_KEY",
+    "LANE_GRID_SHAPE",
+    "GridKind",
+    "GridPairs",
+    "GridSpec",
+    "grid_pairs",
+]
+
+GridKind = Literal["metric", "lane"]
+
+#: ``(n_lon, n_lat)`` of the NGSIM lane grid (13 longitudinal cells x 3 lanes).
+LANE_GRID_SHAPE = (13, 3)
+
+#: Key in :attr:`SceneBatch.extras` of the ``(N,)`` int lane-grid cell of every row.
+LANE_GRID_CELL_KEY = "grid_cell"
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Geometry of a neighbour grid.
+
+    Attributes:
+        kind: ``"metric"`` (computed from positions) or ``"lane"`` (from extras).
+        n_lon: cells along the heading (longitudinal).
+        n_lat: cells across it (lateral).
+        cell_size: side of a square cell, metres; required for ``metric``, must be
+            ``None`` for ``lane`` (its cells are lane-wide and set by the adapter).
+    """
+
+    kind: GridKind
+    n_lon: int = LANE_GRID_SHAPE[0]
+    n_lat: int = LANE_GRID_SHAPE[1]
+    cell_size: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.n_lon < 1 or self.n_lat < 1:
+            raise ValueError(f"grid needs at least one cell each way, got {self}")
+        if self.kind == "metric":
+            if self.cell_size is None or not self.cell_size > 0:
+                raise ValueError(f"metric grid needs a positive cell_size (metres), got {self}")
+        elif self.kind == "lane":
+            if (self.n_lon, self.n_lat) != LANE_GRID_SHAPE or self.cell_size is not None:
+                raise ValueError(
+                    f"lane grid is {LANE_GRID_SHAPE[0]} x {LANE_GRID_SHAPE[1]} with no "
+                    f"cell_size, got {self}"
+                )
+        else:
+            raise ValueError(f"unknown grid kind {self.kind!r}; expected 'metric' or 'lane'")
+
+    @classmethod
+    def metric(cls, n_lon: int, n_lat: int, cell_size: float) -> GridSpec:
+        """A heading-aligned grid of ``n_lon x n_lat`` cells of ``cell_size`` metres."""
+        return cls("metric", n_lon, n_lat, cell_size)
+
+    @classmethod
+    def lane(cls) -> GridSpec:
+        """The NGSIM 13 x 3 lane grid (cells from ``extras["grid_cell"]``)."""
+        return cls("lane")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(n_lon, n_lat)``."""
+        return (self.n_lon, self.n_lat)
+
+    @property
+    def n_cells(self) -> int:
+        return self.n_lon * self.n_lat
+
+
+class GridPairs(NamedTuple):
+    """``P`` (focal, neighbour, cell) triples, sorted by focal then neighbour row.
+
+    Attributes:
+        focal: ``(P,)`` int64 row whose grid it is.
+        neighbour: ``(P,)`` int64 other row of the same window inside that grid.
+        cell: ``(P,)`` int64 flattened cell ``lat * n_lon + lon`` of the neighbour.
+    """
+
+    focal: Tensor
+    neighbour: Tensor
+    cell: Tensor
+
+
+def grid_pairs(batch: SceneBatch, spec: GridSpec) -> GridPairs:
+    """Every (row, other row of its window, cell) with the other row inside the grid.
+
+    Occupancy is taken at the last observed step; rows not valid there are neither
+    focal nor neighbour.  No row is its own neighbour; rows of different windows are
+    never paired.
+
+    Returns:
+        :class:`GridPairs` of ``(P,)`` int64 tensors.
+    """
+    if spec.kind == "metric":
+        return _metric_pairs(batch, spec)
+    return _lane_pairs(batch)
+
+
+def _metric_pairs(batch: SceneBatch, spec: GridSpec) -> GridPairs:
+    assert spec.cell_size is not None  # checked by GridSpec
+    present = batch.padded(batch.hist_valid[:, -1], False)  # (B, A)
+    pos = batch.padded(last_position(batch))  # (B, A, 2)
+    head = batch.padded(last_heading(batch))  # (B, A, 2)
+    left = torch.stack([-head[..., 1], head[..., 0]], dim=-1)
+    # offset[b, i, j] = position of j relative to i, then in i's (lon, lat) frame.
+    offset = pos[:, None, :, :] - pos[:, :, None, :]  # (B, A, A, 2)
+    lon = (offset * head[:, :, None, :]).sum(-1)
+    lat = (offset * left[:, :, None, :]).sum(-1)
+    i_lon = torch.floor(lon / spec.cell_size + spec.n_lon / 2)
+    i_lat = torch.floor(lat / spec.cell_size + spec.n_lat / 2)
+    inside = (i_lon >= 0) & (i_lon < spec.n_lon) & (i_lat >= 0) & (i_lat < spec.n_lat)
+    a = present.shape[1]
+    not_self = ~torch.eye(a, dtype=torch.bool, device=present.device)
+    keep = inside & present[:, :, None] & present[:, None, :] & not_self
+    b, i, j = keep.nonzero(as_tuple=True)
+    start = batch.window_ptr[b]
+    cell = i_lat[b, i, j].long() * spec.n_lon + i_lon[b, i, j].long()
+    return GridPairs(start + i, start + j, cell)
+
+
+def _lane_pairs(batch: SceneBatch) -> GridPairs:
+    # Cells are given per row relative to its window's ego, so no pairwise work is needed.
+    if LANE_GRID_CELL_KEY not in batch.extras:
+        raise KeyError(
+            f"lane grid needs batch.extras[{LANE_GRID_CELL_KEY!r}] (the NGSIM cell of "
+            f"each row); extras present: {sorted(batch.extras)}"
+        )
+    cells = batch.extras[LANE_GRID_CELL_KEY]
+    n_cells = LANE_GRID_SHAPE[0] * LANE_GRID_SHAPE[1]
+    if cells.shape != (batch.num_rows,) or cells.is_floating_point():
+        raise ValueError(
+            f"extras[{LANE_GRID_CELL_KEY!r}] must be an integer (N={batch.num_rows},) "
+            f"tensor, got {cells.dtype} {tuple(cells.shape)}"
+        )
+    cells = cells.long()
+    if cells.numel() and (cells.min() < -1 or cells.max() >= n_cells):
+        raise ValueError(
+            f"extras[{LANE_GRID_CELL_KEY!r}] must be in -1..{n_cells - 1}, got "
+            f"{int(cells.min())}..{int(cells.max())}"
+        )
+    ego = batch.window_ptr[batch.window]  # (N,) first row of each row's window
+    rows = torch.arange(batch.num_rows, device=cells.device)
+    keep = (rows != ego) & (cells >= 0) & batch.hist_valid[:, -1] & batch.hist_valid[ego, -1]
+    (j,) = keep.nonzero(as_tuple=True)
+    return GridPairs(ego[j], j, cells[j])

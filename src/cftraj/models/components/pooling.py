@@ -1,0 +1,166 @@
+"""Social pooling: turn neighbours' encodings in a grid into one vector per row.
+
+All modules share one call, ``pool(hidden, batch, pairs) -> (N, out_dim)``, with
+``hidden`` the ``(N, D)`` encodings of *all* rows (focal and neighbours alike) and
+``pairs`` from :func:`~cftraj.models.components.grid.grid_pairs`, so a model swaps
+pooling by config.  Rows with no neighbours get the output of an empty grid.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, Literal
+
+from torch import Tensor, nn
+
+from cftraj.data.batch import SceneBatch
+from cftraj.models.components.grid import GridPairs, GridSpec
+
+__all__ = [
+    "NoPooling",
+    "Pooling",
+    "PoolingKind",
+    "SocialConvPooling",
+    "SocialPooling",
+    "build_pooling",
+    "social_tensor",
+]
+
+PoolingKind = Literal["social-conv", "social", "none"]
+
+
+def social_tensor(hidden: Tensor, pairs: GridPairs, n_rows: int, n_cells: int) -> Tensor:
+    """Scatter neighbours' encodings into each focal row's grid cells.
+
+    Several neighbours in one cell are summed (as in S-LSTM; NGSIM's lane grid holds
+    at most one vehicle per cell, so there it is a plain placement).
+
+    Args:
+        hidden: ``(N, D)`` encodings of all rows.
+        pairs: ``P`` (focal, neighbour, cell) triples.
+        n_rows: ``N``.
+        n_cells: cells per grid; every ``pairs.cell`` must be below it.
+
+    Returns:
+        ``(N, n_cells, D)``, zero in empty cells.
+    """
+    d = hidden.shape[-1]
+    flat = pairs.focal * n_cells + pairs.cell
+    out = hidden.new_zeros(n_rows * n_cells, d)
+    out = out.index_add(0, flat, hidden[pairs.neighbour])
+    return out.view(n_rows, n_cells, d)
+
+
+class Pooling(nn.Module, ABC):
+    """Common interface; ``out_dim`` is the width of the pooled vector."""
+
+    out_dim: int
+
+    @abstractmethod
+    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
+        """``hidden`` ``(N, D)`` → ``(N, out_dim)``."""
+
+
+def _check_grid(grid: tuple[int, int]) -> tuple[int, int]:
+    n_lon, n_lat = (int(g) for g in grid)
+    if n_lon < 1 or n_lat < 1:
+        raise ValueError(f"grid must be (n_lon, n_lat) >= 1, got {grid}")
+    return n_lon, n_lat
+
+
+class SocialConvPooling(Pooling):
+    """Convolutional social pooling of CS-LSTM (Deo & Trivedi 2018).
+
+    The social tensor ``(N, hidden_dim, n_lon, n_lat)`` goes through conv 3x3
+    (``conv1`` channels) + LeakyReLU(0.1), conv 3x1 (``conv2`` channels) +
+    LeakyReLU(0.1) and max-pool (2, 1) with padding (1, 0), then is flattened: on the
+    13 x 3 grid that is ``16 x 5 x 1 = 80`` features.  Needs ``n_lon >= 5`` and
+    ``n_lat >= 3``.
+    """
+
+    def __init__(
+        self,
+        hidden_dim: int = 128,
+        grid: tuple[int, int] = (13, 3),
+        conv1: int = 64,
+        conv2: int = 16,
+    ) -> None:
+        super().__init__()
+        self.n_lon, self.n_lat = _check_grid(grid)
+        if self.n_lon < 5 or self.n_lat < 3:
+            raise ValueError(f"social-conv pooling needs a grid of at least 5 x 3, got {grid}")
+        self.hidden_dim = hidden_dim
+        self.net = nn.Sequential(
+            nn.Conv2d(hidden_dim, conv1, kernel_size=3),
+            nn.LeakyReLU(0.1),
+            nn.Conv2d(conv1, conv2, kernel_size=(3, 1)),
+            nn.LeakyReLU(0.1),
+            nn.MaxPool2d(kernel_size=(2, 1), padding=(1, 0)),
+            nn.Flatten(),
+        )
+        lon_after_convs = self.n_lon - 4
+        self.out_dim = conv2 * (lon_after_convs // 2 + 1) * (self.n_lat - 2)
+
+    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
+        """``hidden`` ``(N, hidden_dim)`` → ``(N, out_dim)``."""
+        n = batch.num_rows
+        soc = social_tensor(hidden, pairs, n, self.n_lon * self.n_lat)  # (N, lat*lon, D)
+        # cell = lat * n_lon + lon  ->  (N, n_lat, n_lon, D)  ->  (N, D, n_lon, n_lat)
+        soc = soc.view(n, self.n_lat, self.n_lon, self.hidden_dim).permute(0, 3, 2, 1)
+        return self.net(soc)
+
+
+class SocialPooling(Pooling):
+    """Social pooling of S-LSTM (Alahi et al. 2016).
+
+    Hidden states of the neighbours in each cell are summed into ``(N, n_cells *
+    hidden_dim)``, then embedded by Linear + ReLU into ``(N, out_dim)``.
+    """
+
+    def __init__(
+        self, hidden_dim: int = 128, grid: tuple[int, int] = (4, 4), out_dim: int = 128
+    ) -> None:
+        super().__init__()
+        self.n_lon, self.n_lat = _check_grid(grid)
+        self.hidden_dim = hidden_dim
+        self.out_dim = out_dim
+        self.embed = nn.Linear(self.n_lon * self.n_lat * hidden_dim, out_dim)
+        self.act = nn.ReLU()
+
+    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
+        """``hidden`` ``(N, hidden_dim)`` → ``(N, out_dim)``."""
+        n = batch.num_rows
+        soc = social_tensor(hidden, pairs, n, self.n_lon * self.n_lat)
+        return self.act(self.embed(soc.reshape(n, -1)))
+
+
+class NoPooling(Pooling):
+    """No social context: ``(N, 0)``, so ablations concatenate it unchanged."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.out_dim = 0
+
+    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
+        """``hidden`` ``(N, D)`` → ``(N, 0)``."""
+        return hidden.new_zeros(batch.num_rows, 0)
+
+
+def build_pooling(kind: PoolingKind, hidden_dim: int, grid: GridSpec, **options: Any) -> Pooling:
+    """Pooling module by name.
+
+    Args:
+        kind: ``"social-conv"`` (:class:`SocialConvPooling`), ``"social"``
+            (:class:`SocialPooling`) or ``"none"`` (:class:`NoPooling`).
+        hidden_dim: width ``D`` of the encodings to pool.
+        grid: the grid the pairs come from (its ``shape`` sizes the module).
+        options: further constructor arguments (``conv1``/``conv2`` or ``out_dim``);
+            an unknown one raises ``TypeError``.
+    """
+    if kind == "social-conv":
+        return SocialConvPooling(hidden_dim, grid.shape, **options)
+    if kind == "social":
+        return SocialPooling(hidden_dim, grid.shape, **options)
+    if kind == "none":
+        return NoPooling(**options)
+    raise ValueError(f"unknown pooling {kind!r}; expected 'social-conv', 'social' or 'none'")

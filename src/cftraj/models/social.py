@@ -1,0 +1,106 @@
+"""Encoder–pooling–decoder predictors: V-LSTM, and the core CF-LSTM and S-/CS-LSTM share.
+
+One LSTM encoder (shared by focal agents and neighbours) reads every row's relative
+history; a pooling module (social-conv as in CS-LSTM, social as in S-LSTM, or none)
+summarises the neighbours on a grid around each row; an LSTM decoder turns
+``[own dynamics, pooled social features]`` into a bivariate Gaussian per future step.
+Which pooling is a config value, so an ablation is a config change.
+
+All rows of a batch are predicted (collision metrics need every agent's prediction);
+the loss is the bivariate Gaussian NLL over rows and valid future steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import torch
+from torch import Tensor, nn
+
+from cftraj.data.batch import SceneBatch
+from cftraj.metrics.nll import masked_mean_nll
+from cftraj.models.components import (
+    GridSpec,
+    HistoryEncoder,
+    LSTMDecoder,
+    build_pooling,
+    gaussian_to_absolute,
+    grid_pairs,
+    relative_history,
+)
+from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput, register_model
+
+
+@dataclass
+class SocialLSTMConfig:
+    """Hyperparameters of the encoder–pooling–decoder family.
+
+    Attributes:
+        embed_dim: input embedding width.
+        hidden_dim: encoder LSTM hidden size (128 as in the method).
+        dyn_dim: embedding of a row's own encoding before the decoder.
+        decoder_dim: decoder LSTM hidden size (128).
+        pooling: ``social-conv`` (CS-LSTM), ``social`` (S-LSTM) or ``none`` (V-LSTM).
+        grid: overrides the dataset's neighbour grid (GridSpec keyword arguments).
+    """
+
+    embed_dim: int = 32
+    hidden_dim: int = 128
+    dyn_dim: int = 32
+    decoder_dim: int = 128
+    pooling: Literal["social-conv", "social", "none"] = "social-conv"
+    grid: dict[str, Any] | None = None
+
+
+class SocialLSTM(LearnedPredictor):
+    """The shared encoder–pooling–decoder; subclasses fix the registry name and defaults."""
+
+    Config = SocialLSTMConfig
+
+    def __init__(self, config: SocialLSTMConfig, context: ModelContext) -> None:
+        super().__init__(config, context)
+        grid_kwargs = config.grid if config.grid is not None else context.grid
+        self.grid = GridSpec(**grid_kwargs) if grid_kwargs else GridSpec.metric(13, 3, 4.6)
+        self.encoder = HistoryEncoder(3, config.embed_dim, config.hidden_dim)
+        self.pool = build_pooling(config.pooling, config.hidden_dim, self.grid)
+        self.dyn = nn.Sequential(nn.Linear(config.hidden_dim, config.dyn_dim), nn.LeakyReLU(0.1))
+        self.context_dim = config.dyn_dim + self.pool.out_dim
+        self.decoder = LSTMDecoder(self.context_dim, config.decoder_dim, context.n_fut)
+
+    def encode(self, batch: SceneBatch) -> tuple[Tensor, Tensor, Tensor]:
+        """Per-row encoding ``(N, hidden)``, pooled social features ``(N, pool_dim)`` and the
+        decoder context ``(N, context_dim)``."""
+        hidden = self.encoder(relative_history(batch))
+        pairs = grid_pairs(batch, self.grid)
+        social = self.pool(hidden, batch, pairs)
+        context = _cat(self.dyn(hidden), social)
+        return hidden, social, context
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        _, social, context = self.encode(batch)
+        gaussian = gaussian_to_absolute(self.decoder(context, batch.fut.shape[1]), batch)
+        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux={"social": social})
+
+    def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
+        assert out.gaussian is not None
+        nll = masked_mean_nll(out.gaussian, batch.fut, batch.fut_valid)
+        return {"loss": nll, "nll": nll.detach()}
+
+
+def _cat(a: Tensor, b: Tensor) -> Tensor:
+    return a if b.shape[-1] == 0 else torch.cat([a, b], dim=-1)
+
+
+@dataclass
+class VanillaLSTMConfig(SocialLSTMConfig):
+    """V-LSTM has no pooling."""
+
+    pooling: Literal["none"] = "none"
+
+
+@register_model("v-lstm")
+class VanillaLSTM(SocialLSTM):
+    """V-LSTM: encoder–decoder on each agent's own history only."""
+
+    Config = VanillaLSTMConfig

@@ -1,0 +1,1 @@
+"""Training: one Lightning module and one trainer for every model."""

@@ -1,0 +1,274 @@
+"""``cftraj train``: one trainer for every model, resumable, with the effective config saved.
+
+A run folder holds::
+
+    config.yaml          the effective configuration (defaults + file + --set overrides):
+                         model, dataset, split, data_dir, teacher, model_config, train
+    run.json             versions, seed, data fingerprint, best validation loss
+    checkpoints/         Lightning checkpoints (last.ckpt to resume, best.ckpt)
+    logs/version_N/      metrics.csv: losses and validation metrics (one folder per attempt)
+    model.safetensors    the best weights, with model.json: what `evaluate` loads
+
+``model.safetensors`` is written last, so its presence means the run finished.
+Running the same command again on an unfinished folder resumes from ``last.ckpt``
+(optimizer, epoch, RNG and loader state); on a finished one it does nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import warnings
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from cftraj import __version__
+from cftraj.config import ConfigError, from_dict, load_yaml, merge, to_dict
+from cftraj.data.registry import get_dataset
+from cftraj.data.windows import WindowSet
+from cftraj.errors import CftrajError
+from cftraj.io import atomic_path, check_writable, write_json_atomic
+from cftraj.models.learned import (
+    WEIGHTS_FILE,
+    LearnedModel,
+    ModelContext,
+    build_model,
+    load_model,
+    save_model,
+)
+
+#: Lightning warnings that say nothing actionable about our setup.
+_QUIET = (
+    ".*smaller than the logging interval.*",
+    ".*overridden `transfer_batch_to_device`.*",
+    ".*does not have many workers.*",
+    ".*isinstance\\(treespec, LeafSpec\\).*",
+)
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings shared by all models (per-model defaults in configs/*.yaml)."""
+
+    max_epochs: int = 20
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    patience: int = 5
+    seed: int = 0
+    grad_clip: float = 10.0
+    limit_train_batches: float = 1.0
+    limit_val_batches: float = 1.0
+    num_workers: int = 0
+
+    def __post_init__(self) -> None:
+        if self.max_epochs < 1 or self.batch_size < 1 or not self.lr > 0:
+            raise ValueError("max_epochs and batch_size must be >= 1 and lr > 0")
+
+
+def default_config(model: str) -> dict[str, Any]:
+    """The packaged defaults ``cftraj/configs/<model>.yaml`` (``model:`` and ``train:``)."""
+    path = resources.files("cftraj") / "configs" / f"{model}.yaml"
+    if not path.is_file():
+        return {}
+    data = yaml.safe_load(path.read_text()) or {}
+    unknown = set(data) - {"model", "train"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown sections {sorted(unknown)}")
+    return data
+
+
+def effective_config(
+    model: str,
+    config_file: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Defaults, then the user's YAML file, then ``--set`` overrides; strictly checked."""
+    cfg = default_config(model)
+    if config_file is not None:
+        user = load_yaml(config_file)
+        unknown = set(user) - {"model", "train"}
+        if unknown:
+            raise ConfigError(
+                f"{config_file}: unknown sections {sorted(unknown)} (use model:, train:)"
+            )
+        cfg = merge(cfg, user)
+    for key, value in (overrides or {}).items():
+        if key not in ("model", "train"):
+            raise ConfigError(f"--set {key}=...: keys start with model. or train.")
+        cfg = merge(cfg, {key: value})
+    train = from_dict(TrainConfig, cfg.get("train", {}), where="train")
+    return {"model": dict(cfg.get("model", {})), "train": to_dict(train)}
+
+
+def versions() -> dict[str, str]:
+    import lightning
+
+    return {
+        "cftraj": __version__,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "lightning": lightning.__version__,
+        "numpy": np.__version__,
+    }
+
+
+def fingerprint(*sets: WindowSet) -> str:
+    """SHA-256 over the windows' arrays: which data a run saw, byte for byte."""
+    h = hashlib.sha256()
+    for ws in sets:
+        for arr in (ws.pos, ws.valid, ws.focal, ws.window_ptr, ws.agent_id):
+            h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def context_for(info_name: str, ws: WindowSet, grid: dict[str, Any]) -> ModelContext:
+    return ModelContext(
+        n_hist=ws.spec.n_hist,
+        n_fut=ws.spec.n_fut,
+        dt=ws.spec.dt,
+        dataset=info_name,
+        grid=dict(grid),
+    )
+
+
+def train(
+    model_name: str,
+    dataset: str,
+    data_dir: str | Path,
+    out: str | Path,
+    *,
+    split: str | None = None,
+    config_file: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    teacher: str | Path | None = None,
+    accelerator: str = "cpu",
+    devices: int | str = 1,
+    strategy: str = "auto",
+    num_nodes: int = 1,
+    progress: bool = True,
+) -> Path:
+    """Train ``model_name`` and return the run folder (see the module docstring)."""
+    import lightning.pytorch as pl
+    from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger
+
+    from cftraj.train.module import LitModel, WindowDataModule
+
+    out = Path(out)
+    info = get_dataset(dataset)
+    split = split or info.default_split
+    if split not in info.splits:
+        raise CftrajError(
+            f"unknown split {split!r} for {dataset}; choose from {', '.join(info.splits)}"
+        )
+    check_writable(out / "config.yaml")
+    cfg = effective_config(model_name, config_file, overrides)
+    run_cfg = {
+        "model": model_name,
+        "dataset": dataset,
+        "split": split,
+        "data_dir": str(data_dir),
+        "teacher": None if teacher is None else str(teacher),
+        "model_config": cfg["model"],
+        "train": cfg["train"],
+    }
+    cfg_path = out / "config.yaml"
+    if (out / WEIGHTS_FILE).is_file():
+        print(f"{out}: already trained ({WEIGHTS_FILE} present); nothing to do")
+        return out
+    if cfg_path.is_file():
+        if yaml.safe_load(cfg_path.read_text()) != run_cfg:
+            raise CftrajError(
+                f"{out} holds a different run (its config.yaml differs); use a new --out "
+                "or delete the folder"
+            )
+    tc = from_dict(TrainConfig, cfg["train"], where="train")
+    pl.seed_everything(tc.seed, workers=True, verbose=False)
+
+    dm = WindowDataModule(
+        info, data_dir, split, tc.batch_size, seed=tc.seed, num_workers=tc.num_workers
+    )
+    train_ws, val_ws = dm.windows("train"), dm.windows("val")
+    if train_ws.num_windows == 0 or val_ws.num_windows == 0:
+        raise CftrajError(f"{dataset}/{split}: no training or validation windows in {data_dir}")
+    context = context_for(dataset, train_ws, info.grid)
+    model = build_model(model_name, cfg["model"], context)
+    _attach_teacher(model, teacher)
+
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(cfg_path) as tmp:
+        tmp.write_text(yaml.safe_dump(run_cfg, sort_keys=False))
+    lit = LitModel(model, lr=tc.lr, weight_decay=tc.weight_decay)
+    ckpt_dir = out / "checkpoints"
+    checkpoint = ModelCheckpoint(
+        dirpath=ckpt_dir, filename="best", monitor="val_loss", mode="min", save_last=True
+    )
+    trainer = pl.Trainer(
+        max_epochs=tc.max_epochs,
+        accelerator=accelerator,
+        devices=devices,
+        strategy=strategy,
+        num_nodes=num_nodes,
+        callbacks=[EarlyStopping(monitor="val_loss", patience=tc.patience, mode="min"), checkpoint],
+        # A resumed run logs into a new version_N folder instead of overwriting.
+        logger=CSVLogger(out, name="logs"),
+        deterministic=True,
+        gradient_clip_val=None if model.adversarial else tc.grad_clip,
+        limit_train_batches=tc.limit_train_batches,
+        limit_val_batches=tc.limit_val_batches,
+        enable_progress_bar=progress,
+        enable_model_summary=False,
+        log_every_n_steps=10,
+        num_sanity_val_steps=0,
+    )
+    last = ckpt_dir / "last.ckpt"
+    with warnings.catch_warnings():
+        for pattern in _QUIET:
+            warnings.filterwarnings("ignore", message=pattern)
+        trainer.fit(
+            lit, datamodule=dm, ckpt_path=last if last.is_file() else None, weights_only=True
+        )
+    if trainer.interrupted:
+        # Lightning swallows Ctrl-C; the run is not finished, so nothing is exported.
+        raise KeyboardInterrupt
+    if trainer.global_rank != 0:
+        return out
+    best = Path(checkpoint.best_model_path) if checkpoint.best_model_path else last
+    state = torch.load(best, map_location="cpu", weights_only=True)["state_dict"]
+    lit.load_state_dict(state)
+    best_score = checkpoint.best_model_score
+    meta = {
+        "versions": versions(),
+        "seed": tc.seed,
+        "data_fingerprint": fingerprint(train_ws, val_ws),
+        "best_val_loss": None if best_score is None else float(best_score),
+        "epochs": int(trainer.current_epoch),
+    }
+    write_json_atomic(out / "run.json", {"config": run_cfg, **meta})
+    save_model(model, out, extra={"run": meta})
+    return out
+
+
+def _attach_teacher(model: LearnedModel, teacher: str | Path | None) -> None:
+    needs = getattr(model, "needs_teacher", False)
+    if needs and teacher is None:
+        raise CftrajError(f"model {model.name} needs --teacher RUN_DIR (a trained teacher)")
+    if teacher is not None:
+        if not hasattr(model, "attach_teacher"):
+            raise CftrajError(f"model {model.name} does not use a teacher; drop --teacher")
+        model.attach_teacher(load_model(teacher))  # type: ignore[attr-defined]
+
+
+def read_run(out: str | Path) -> dict[str, Any]:
+    path = Path(out) / "run.json"
+    if not path.is_file():
+        raise CftrajError(f"{out}: no run.json (training not finished?)")
+    return json.loads(path.read_text())

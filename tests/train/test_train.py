@@ -1,0 +1,173 @@
+"""The trainer: effective config, losses fall, safe export, reload, resume and errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from cftraj.cli import main
+from cftraj.config import ConfigError
+from cftraj.data.registry import DatasetInfo
+from cftraj.errors import CftrajError
+from cftraj.evaluate import evaluate_windows
+from cftraj.models.learned import build_model, load_predictor
+from cftraj.train.run import effective_config, train
+
+
+def val_losses(run: Path) -> list[float]:
+    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
+        return [float(r["val_loss"]) for r in csv.DictReader(fh) if r.get("val_loss")]
+
+
+def test_vlstm_trains_exports_and_reloads(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    run = train(
+        "v-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "run",
+        overrides={"train": {"max_epochs": 8, "lr": 3e-3, "batch_size": 8}},
+        progress=False,
+    )
+    losses = val_losses(run)
+    assert len(losses) == 8 and losses[-1] < losses[0]
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["model"] == "v-lstm" and cfg["train"]["lr"] == 3e-3
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["seed"] == 0 and len(meta["data_fingerprint"]) == 64
+    assert "torch" in meta["versions"]
+    predictor = load_predictor(run)
+    test_ws = toy_dataset.load(tmp_path, "main", "test")
+    kw = {"horizons": toy_dataset.horizons, "geometry": toy_dataset.collision}
+    n, m = evaluate_windows(predictor, test_ws, **kw)
+    untrained = build_model("v-lstm", {}, predictor.context)
+    _, m0 = evaluate_windows(untrained, test_ws, **kw)  # type: ignore[arg-type]
+    assert n > 0 and m["nll"] is not None and m["ade"] < m0["ade"]
+    # A finished run is not trained again.
+    assert (
+        train(
+            "v-lstm",
+            "toy",
+            tmp_path,
+            run,
+            overrides={"train": {"max_epochs": 8, "lr": 3e-3, "batch_size": 8}},
+            progress=False,
+        )
+        == run
+    )
+
+
+def test_same_seed_same_weights(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    kw = {"overrides": {"train": {"max_epochs": 1, "batch_size": 16}}, "progress": False}
+    a = load_predictor(train("v-lstm", "toy", tmp_path, tmp_path / "a", **kw))
+    b = load_predictor(train("v-lstm", "toy", tmp_path, tmp_path / "b", **kw))
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+
+
+def test_resume_from_last_checkpoint(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    kw = {"overrides": {"train": {"max_epochs": 2, "batch_size": 16}}, "progress": False}
+    full = train("v-lstm", "toy", tmp_path, tmp_path / "full", **kw)
+    # Simulate a run killed after the checkpoint was written but before export.
+    (full / "model.safetensors").unlink()
+    (full / "run.json").unlink()
+    resumed = train("v-lstm", "toy", tmp_path, full, **kw)
+    assert (resumed / "model.safetensors").is_file()
+
+
+def test_config_errors(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    with pytest.raises(ConfigError, match="unknown key 'lrr'; did you mean 'lr'"):
+        effective_config("v-lstm", overrides={"train": {"lrr": 1.0}})
+    with pytest.raises(ConfigError, match="expected an integer"):
+        effective_config("v-lstm", overrides={"train": {"max_epochs": "many"}})
+    with pytest.raises(ConfigError, match="model v-lstm: unknown key 'hiden_dim'"):
+        train(
+            "v-lstm",
+            "toy",
+            tmp_path,
+            tmp_path / "r",
+            overrides={"model": {"hiden_dim": 3}},
+            progress=False,
+        )
+    kw = {"overrides": {"train": {"max_epochs": 1, "batch_size": 16}}, "progress": False}
+    train("v-lstm", "toy", tmp_path, tmp_path / "r2", **kw)
+    (tmp_path / "r2" / "model.safetensors").unlink()
+    with pytest.raises(CftrajError, match="holds a different run"):
+        train(
+            "v-lstm",
+            "toy",
+            tmp_path,
+            tmp_path / "r2",
+            overrides={"train": {"max_epochs": 2, "batch_size": 16}},
+            progress=False,
+        )
+
+
+def test_cli_train_and_evaluate_checkpoint(
+    tmp_path: Path, toy_dataset: DatasetInfo, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    assert (
+        main(
+            [
+                "train",
+                "v-lstm",
+                "--dataset",
+                "toy",
+                "--data-dir",
+                str(tmp_path),
+                "--out",
+                str(run),
+                "--max-epochs",
+                "1",
+                "--set",
+                "train.batch_size=16",
+            ]
+        )
+        == 0
+    )
+    out = tmp_path / "r.json"
+    assert (
+        main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(run),
+                "--dataset",
+                "toy",
+                "--data-dir",
+                str(tmp_path),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    res = json.loads(out.read_text())
+    assert res["model"] == "v-lstm" and "nll" in res["metrics"]
+    assert (
+        main(["evaluate", "--model", "v-lstm", "--dataset", "toy", "--data-dir", str(tmp_path)])
+        == 2
+    )
+    assert "pass --checkpoint" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "train",
+                "v-lstm",
+                "--dataset",
+                "toy",
+                "--data-dir",
+                str(tmp_path),
+                "--out",
+                str(tmp_path / "x"),
+                "--set",
+                "nope",
+            ]
+        )
+        == 2
+    )
