@@ -132,7 +132,7 @@ def _load_builtin() -> None:
 
 
 #: Modules defining learned models; adding a model adds its module here.
-BUILTIN_MODULES: list[str] = ["cftraj.models.social"]
+BUILTIN_MODULES: list[str] = ["cftraj.models.social", "cftraj.models.cf_lstm"]
 
 
 def model_class(name: str) -> type[LearnedModel]:

@@ -77,10 +77,16 @@ class SocialLSTM(LearnedPredictor):
         context = _cat(self.dyn(hidden), social)
         return hidden, social, context
 
-    def forward(self, batch: SceneBatch) -> ModelOutput:
-        _, social, context = self.encode(batch)
+    def decode(self, batch: SceneBatch, context: Tensor) -> ModelOutput:
+        """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context."""
         gaussian = gaussian_to_absolute(self.decoder(context, batch.fut.shape[1]), batch)
-        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux={"social": social})
+        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        hidden, social, context = self.encode(batch)
+        out = self.decode(batch, context)
+        out.aux.update({"hidden": hidden, "social": social, "context": context})
+        return out
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None

@@ -1,0 +1,196 @@
+"""CF-LSTM: the CPM head, L1 against a teacher's mixture, ablations, and the export."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+import torch
+from torch import Tensor, nn
+
+from cftraj.data.batch import collate_windows
+from cftraj.data.registry import DatasetInfo
+from cftraj.errors import CftrajError
+from cftraj.models import learned
+from cftraj.models.cf_lstm import CFLSTM
+from cftraj.models.learned import (
+    LearnedModel,
+    ModelContext,
+    build_model,
+    load_model,
+    load_predictor,
+    save_model,
+)
+from cftraj.train.run import train
+
+D, M_Q = 8, 3
+
+
+class Mixture(NamedTuple):
+    w: Tensor
+    mu: Tensor
+    var: Tensor
+
+
+@dataclass
+class FakeTeacherConfig:
+    latent_dim: int = D
+    n_components: int = M_Q
+
+
+class FakeTeacher(LearnedModel):
+    """Q(o) is a fixed function of each row's observed displacement: learnable by a student."""
+
+    Config = FakeTeacherConfig
+
+    def __init__(self, config: FakeTeacherConfig, context: ModelContext) -> None:
+        super().__init__(config, context)
+        self.latent_dim, self.n_components = config.latent_dim, config.n_components
+        g = torch.Generator().manual_seed(0)
+        self.proj = nn.Linear(2, config.latent_dim)
+        with torch.no_grad():
+            self.proj.weight.copy_(torch.randn(config.latent_dim, 2, generator=g))
+        self.register_buffer(
+            "offsets", torch.randn(config.n_components, config.latent_dim, generator=g)
+        )
+
+    def latent(self, batch) -> Tensor:  # noqa: ANN001
+        return self.proj(batch.hist[:, -1] - batch.hist[:, 0])
+
+    def mixture(self, batch) -> Mixture:  # noqa: ANN001
+        z = self.latent(batch)
+        n = z.shape[0]
+        w = torch.softmax(torch.arange(self.n_components, dtype=z.dtype), 0).expand(n, -1)
+        return Mixture(
+            w, z[:, None] + self.offsets, torch.full((n, self.n_components, self.latent_dim), 0.5)
+        )
+
+
+if "fake-teacher" not in learned._MODELS:
+    learned.register_model("fake-teacher")(FakeTeacher)
+
+
+@pytest.fixture
+def teacher_dir(tmp_path: Path) -> Path:
+    ctx = ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy")
+    save_model(FakeTeacher(FakeTeacherConfig(), ctx), tmp_path / "teacher")
+    return tmp_path / "teacher"
+
+
+def overrides(**model: object) -> dict:
+    return {"model": {"latent_dim": D, **model}, "train": {"max_epochs": 3, "batch_size": 8}}
+
+
+def l1_per_epoch(run: Path) -> list[float]:
+    import csv
+
+    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
+        return [float(r["val_l1"]) for r in csv.DictReader(fh) if r.get("val_l1")]
+
+
+def test_gmm_matching_trains_and_export_excludes_teacher(
+    tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path
+) -> None:
+    run = train(
+        "cf-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "run",
+        overrides=overrides(),
+        teacher=teacher_dir,
+        progress=False,
+    )
+    l1 = l1_per_epoch(run)
+    assert len(l1) == 3 and l1[-1] < l1[0]
+    model = load_model(run)
+    assert isinstance(model, CFLSTM)
+    assert not any("teacher" in k or "offsets" in k for k in model.state_dict())
+    # The exported student predicts without its teacher.
+    batch = collate_windows(toy_dataset.load(tmp_path, "main", "test"), [0, 1])
+    pred = load_predictor(run).predict(batch)
+    assert pred.gaussian is not None and torch.isfinite(pred.gaussian).all()
+
+
+def test_direct_matching(tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path) -> None:
+    run = train(
+        "cf-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "d",
+        overrides=overrides(matching="direct", l1_weight=1.0),
+        teacher=teacher_dir,
+        progress=False,
+    )
+    l1 = l1_per_epoch(run)
+    assert l1[-1] < l1[0]
+
+
+def test_social_pooling_ablation_trains(
+    tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path
+) -> None:
+    run = train(
+        "cf-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "s",
+        overrides=overrides(pooling="social"),
+        teacher=teacher_dir,
+        progress=False,
+    )
+    model = load_model(run)
+    assert model.config.pooling == "social" and model.pool.__class__.__name__ == "SocialPooling"
+
+
+def test_matching_none_needs_no_teacher(
+    tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path
+) -> None:
+    run = train(
+        "cf-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "n",
+        overrides=overrides(matching="none"),
+        progress=False,
+    )
+    assert (run / "model.safetensors").is_file()
+    with pytest.raises(CftrajError, match="uses no teacher"):
+        train(
+            "cf-lstm",
+            "toy",
+            tmp_path,
+            tmp_path / "n2",
+            overrides=overrides(matching="none"),
+            teacher=teacher_dir,
+            progress=False,
+        )
+    with pytest.raises(CftrajError, match="needs --teacher"):
+        train("cf-lstm", "toy", tmp_path, tmp_path / "n3", overrides=overrides(), progress=False)
+
+
+def test_latent_dim_mismatch_is_clear(
+    tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path
+) -> None:
+    with pytest.raises(CftrajError, match="teacher latent dimension 8 != student latent_dim 64"):
+        train(
+            "cf-lstm",
+            "toy",
+            tmp_path,
+            tmp_path / "m",
+            overrides={"train": {"max_epochs": 1}},
+            teacher=teacher_dir,
+            progress=False,
+        )
+
+
+def test_alternate_combines_losses_in_turn(toy_dataset: DatasetInfo, tmp_path: Path) -> None:
+    ctx = ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy", grid=toy_dataset.grid)
+    model = build_model("cf-lstm", {"latent_dim": D, "combine": "alternate"}, ctx)
+    model.attach_teacher(FakeTeacher(FakeTeacherConfig(), ctx))  # type: ignore[attr-defined]
+    model.train()
+    batch = collate_windows(toy_dataset.load(tmp_path, "main", "train"), [0, 1, 2])
+    first = model.loss(batch, model(batch))
+    second = model.loss(batch, model(batch))
+    assert torch.isclose(first["loss"], first["nll"])
+    assert torch.isclose(second["loss"], 0.01 * second["l1"])
