@@ -20,6 +20,7 @@ from torch import Tensor, nn
 
 from cftraj.config import from_dict, to_dict
 from cftraj.data.batch import SceneBatch
+from cftraj.data.scene import Scene
 from cftraj.errors import CftrajError
 from cftraj.io import atomic_path
 from cftraj.models.base import Prediction, Predictor
@@ -94,7 +95,14 @@ class LearnedPredictor(LearnedModel, Predictor):
     """A learned model that predicts trajectories (every one except the teacher)."""
 
     @torch.no_grad()
-    def predict(self, batch: SceneBatch) -> Prediction:
+    def predict(self, batch: SceneBatch | Scene) -> Prediction:
+        """Predict every row of a batch, or every agent at the last frame of a Scene
+        (history taken at this model's time step; see :mod:`cftraj.predict`)."""
+        if isinstance(batch, Scene):
+            from cftraj.predict import scene_batch
+
+            c = self.context
+            batch = scene_batch(batch, c.n_hist, c.n_fut, c.dt)
         was_training = self.training
         self.eval()
         try:

@@ -1,0 +1,38 @@
+"""``cftraj predict``: futures of every agent at the last frame of your own tracks file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "predict",
+        help="predict every agent present at the last frame of a tracks CSV/parquet",
+        description="Reads a long table (frame, agent_id, x, y [, type, length, width, "
+        "heading]; metres), takes the history at the model's time step and writes one "
+        "row per agent and future step (x, y in metres; sigma_x, sigma_y, rho where the "
+        "model gives a Gaussian).",
+    )
+    p.add_argument("--checkpoint", required=True, type=Path, help="run folder of a trained model")
+    p.add_argument("--input", required=True, type=Path, help="tracks .csv/.tsv/.parquet")
+    p.add_argument("--dt", required=True, type=float, help="seconds between frames of the input")
+    p.add_argument("--out", required=True, type=Path, help="predictions .csv or .parquet")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.data.table import load_tracks
+    from cftraj.io import check_writable
+    from cftraj.models.learned import load_predictor
+    from cftraj.predict import predict_scene, prediction_table, write_predictions
+
+    check_writable(args.out)
+    predictor = load_predictor(args.checkpoint)
+    scene = load_tracks(args.input, dt=args.dt)
+    c = predictor.context
+    ids, pred = predict_scene(predictor, scene, c.n_hist, c.n_fut, c.dt)
+    write_predictions(prediction_table(ids, pred, c.dt), args.out)
+    print(f"predicted {len(ids)} agents x {c.n_fut} steps ({c.n_fut * c.dt:.1f} s) -> {args.out}")
+    return 0

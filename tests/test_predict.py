@@ -1,0 +1,112 @@
+"""Inference on a user's tracks file: every agent at the last frame, from Python and the CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from cftraj.cli import main
+from cftraj.data.registry import DatasetInfo
+from cftraj.data.table import load_tracks
+from cftraj.models import create_predictor
+from cftraj.predict import predict_scene, scene_batch
+from cftraj.train.run import train
+
+from .conftest import toy_scene
+
+
+def write_tracks(tmp_path: Path) -> Path:
+    df = toy_scene(7, n_agents=5, n_frames=20)
+    df.loc[len(df)] = (19, 99, 0.0, 0.0)  # appears only at the last frame
+    path = tmp_path / "tracks.csv"
+    df.to_csv(path, index=False)
+    return path
+
+
+def test_scene_batch_takes_the_last_frames(tmp_path: Path) -> None:
+    scene = load_tracks(write_tracks(tmp_path), dt=0.2)  # decimated x2 for dt=0.4
+    batch = scene_batch(scene, n_hist=8, n_fut=12, dt=0.4)
+    present = scene.valid[:, -1]
+    assert batch.num_rows == int(present.sum()) and not batch.fut_valid.any()
+    rows = np.nonzero(present)[0]
+    # Last observed point is the last frame; the one before is two source frames back.
+    np.testing.assert_allclose(batch.hist[:, -1].numpy(), scene.positions[rows, -1])
+    ok = batch.hist_valid[:, -2].numpy()
+    np.testing.assert_allclose(batch.hist[ok, -2].numpy(), scene.positions[rows[ok], -3])
+    assert batch.hist_valid[-1].sum() == 1  # agent 99 has only the current point
+    ids, pred = predict_scene(create_predictor("cv"), scene, 8, 12, 0.4)
+    assert list(ids) == list(scene.agent_ids[present]) and pred.mean.shape == (len(ids), 12, 2)
+
+
+def test_cli_predict_and_python_api(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    run = train(
+        "v-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "run",
+        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
+        progress=False,
+    )
+    tracks = write_tracks(tmp_path)
+    out = tmp_path / "pred.csv"
+    assert (
+        main(
+            [
+                "predict",
+                "--checkpoint",
+                str(run),
+                "--input",
+                str(tracks),
+                "--dt",
+                "0.4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    table = pd.read_csv(out)
+    assert set(table.columns) >= {"agent_id", "step", "t", "x", "y", "sigma_x", "sigma_y", "rho"}
+    assert table.groupby("agent_id").size().eq(12).all()
+    assert np.isfinite(table[["x", "y"]].to_numpy()).all()
+    import cftraj
+
+    pred = cftraj.load_predictor(run).predict(load_tracks(tracks, dt=0.4))
+    assert pred.mean.shape[1:] == (12, 2) and torch.isfinite(pred.mean).all()
+
+
+def test_cli_predict_bad_input(
+    tmp_path: Path, toy_dataset: DatasetInfo, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("frame,agent,x,y\n0,1,0,0\n")
+    run = train(
+        "v-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "run",
+        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
+        progress=False,
+    )
+    assert (
+        main(
+            [
+                "predict",
+                "--checkpoint",
+                str(run),
+                "--input",
+                str(bad),
+                "--dt",
+                "0.4",
+                "--out",
+                str(tmp_path / "p.csv"),
+            ]
+        )
+        == 2
+    )
+    assert "missing required column 'agent_id'" in capsys.readouterr().err
+    assert not (tmp_path / "p.csv").exists()
