@@ -115,3 +115,20 @@ def test_cli_errors_are_one_line(
     assert main(["evaluate", *args]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_collision_rate_grows_with_horizon() -> None:
+    scene = scene_from_table(head_on_scene(), 1.0)
+    ws = make_windows(scene, WindowSpec(dt=1.0, n_hist=3, n_fut=3))
+    _, m = evaluate_windows(
+        create_predictor("cv"),
+        ws,
+        horizons=(1.0,),
+        geometry=CollisionGeometry("circle", 0.1),
+        collision_horizons=(1.0, 2.0, 3.0, 9.0),
+    )
+    at = m["collision_rate_at"]
+    # The predictions meet at k = 2.5: not within 1 or 2 steps, within 3.
+    assert set(at) == {"1.0", "2.0", "3.0"}
+    assert at["1.0"]["pred_pred"] == at["2.0"]["pred_pred"] == 0.0
+    assert at["3.0"]["pred_pred"] == pytest.approx(m["collision_rate"]["pred_pred"])

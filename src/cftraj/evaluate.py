@@ -49,9 +49,11 @@ def iter_batches(ws: WindowSet, batch_size: int) -> Iterator[SceneBatch]:
 
 
 def batch_collisions(
-    batch: SceneBatch, pred: Tensor, geometry: CollisionGeometry
+    batch: SceneBatch, pred: Tensor, geometry: CollisionGeometry, steps: int | None = None
 ) -> dict[str, Tensor]:
     """Per-row collision flags of one batch, each kind ``(N,)`` bool.
+
+    ``steps`` limits the check to the first ``steps`` future steps.
 
     ``pred_pred``: a row's prediction against the other rows' predictions;
     ``pred_gt``: against the other rows' ground-truth futures (where those are valid);
@@ -60,11 +62,11 @@ def batch_collisions(
     """
     slot = batch.slot()
     mask = batch.agent_mask()  # (B, A)
-    n_fut = pred.shape[1]
+    n_fut = pred.shape[1] if steps is None else steps
     pad = lambda x, fill=0: batch.padded(x, fill)  # noqa: E731
-    p, g = pad(pred), pad(batch.fut)
+    p, g = pad(pred[:, :n_fut]), pad(batch.fut[:, :n_fut])
     p_ok = mask[..., None].expand(-1, -1, n_fut)
-    g_ok = pad(batch.fut_valid, False)
+    g_ok = pad(batch.fut_valid[:, :n_fut], False)
     pairs = {
         "pred_pred": (p, p_ok, p, p_ok),
         "pred_gt": (p, p_ok, g, g_ok),
@@ -91,9 +93,21 @@ class Evaluator:
     """Streaming accumulation of every metric over batches (exact sums and counts)."""
 
     def __init__(
-        self, n_fut: int, dt: float, horizons: Sequence[float], geometry: CollisionGeometry
+        self,
+        n_fut: int,
+        dt: float,
+        horizons: Sequence[float],
+        geometry: CollisionGeometry,
+        collision_horizons: Sequence[float] = (),
     ):
         self.dt, self.horizons, self.geometry = dt, tuple(horizons), geometry
+        # Collision rates over the first k steps only: how they grow with the horizon.
+        self.collision_steps = {
+            f"{h:.1f}": int(round(h / dt)) for h in collision_horizons if round(h / dt) <= n_fut
+        }
+        self.collisions_at = {
+            h: {k: CollisionRate() for k in COLLISION_KINDS} for h in self.collision_steps
+        }
         self.rmse = RMSEPerStep(n_fut)
         self.ade, self.fde = ADE(), FDE()
         self.nll = GaussianNLL()
@@ -125,6 +139,9 @@ class Evaluator:
             self.min_fde.update(prediction.samples[f], gt, gt_ok)
         for kind, hit in batch_collisions(batch, mean, self.geometry).items():
             self.collisions[kind].update(hit, f)
+        for h, k in self.collision_steps.items():
+            for kind, hit in batch_collisions(batch, mean, self.geometry, k).items():
+                self.collisions_at[h][kind].update(hit, f)
 
     def compute(self) -> dict[str, Any]:
         rmse_steps = self.rmse.compute()
@@ -144,6 +161,11 @@ class Evaluator:
             metrics["k"] = self.k
             metrics["best_of_k"] = "per agent"
         metrics["collision_rate"] = {k: _num(m.compute()) for k, m in self.collisions.items()}
+        if self.collisions_at:
+            metrics["collision_rate_at"] = {
+                h: {k: _num(m.compute()) for k, m in rates.items()}
+                for h, rates in self.collisions_at.items()
+            }
         return metrics
 
 
@@ -163,12 +185,14 @@ def evaluate_windows(
     batch_size: int = 128,
     device: str | torch.device = "cpu",
     progress: Any = None,
+    collision_horizons: Sequence[float] = (),
 ) -> tuple[int, dict[str, Any]]:
     """Run ``predictor`` over all windows; returns (n_trajectories, metrics dict).
 
-    ``progress`` is an optional callable taking the number of windows just done.
+    ``progress`` is an optional callable taking the number of windows just done;
+    ``collision_horizons`` (seconds) adds ``collision_rate_at`` over those prefixes.
     """
-    ev = Evaluator(ws.spec.n_fut, ws.spec.dt, horizons, geometry)
+    ev = Evaluator(ws.spec.n_fut, ws.spec.dt, horizons, geometry, collision_horizons)
     for batch in iter_batches(ws, batch_size):
         batch = batch.to(device)
         ev.update(batch, _to_cpu(predictor.predict(batch)))
