@@ -41,6 +41,9 @@ class DatasetInfo:
         load: ``(data_dir, split, part) -> WindowSet`` with part in train/val/test.
         grid: keyword arguments of the neighbour grid models pool over
             (:class:`cftraj.models.components.grid.GridSpec`).
+        train_split: if set, one model trained on this split serves every evaluation
+            split (e.g. all synthetic scenarios); otherwise each split trains its own
+            (ETH/UCY leave-one-out).
     """
 
     name: str
@@ -50,6 +53,7 @@ class DatasetInfo:
     collision: CollisionGeometry
     load: Callable[[Path, str, str], WindowSet]
     grid: dict = field(default_factory=dict)
+    train_split: str | None = None
 
 
 def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:

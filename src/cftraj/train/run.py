@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import platform
 import warnings
 from dataclasses import dataclass
@@ -162,6 +163,9 @@ def train(
 
     from cftraj.train.module import LitModel, WindowDataModule
 
+    # Lightning's INFO lines (GPU/TPU availability, tips) drown the progress output.
+    for name in ("lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     out = Path(out)
     info = get_dataset(dataset)
     split = split or info.default_split

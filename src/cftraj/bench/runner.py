@@ -1,0 +1,314 @@
+"""``cftraj benchmark``: train and evaluate every model on the same splits and seeds.
+
+Work is cut into *units* (one model variant, one training split, one seed).  Each
+finished unit leaves ``units/<variant>__<split>__s<seed>.json`` (written atomically),
+so a killed benchmark continues with the units already done; an interrupted training
+resumes from its own ``last.ckpt``.  The teacher of a seed and split is trained once
+and shared by every CF-LSTM variant that matches against it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cftraj.data.registry import DatasetInfo, get_dataset
+from cftraj.errors import CftrajError
+from cftraj.evaluate import average_results, evaluate_windows
+from cftraj.io import check_writable, write_json_atomic
+
+#: Models of the main comparison, in table order.
+DEFAULT_MODELS: tuple[str, ...] = ("cv", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae", "cf-lstm")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A model under a name, with config overrides for it and for its teacher."""
+
+    label: str
+    model: str
+    model_overrides: dict[str, Any] = field(default_factory=dict)
+    teacher_overrides: dict[str, Any] = field(default_factory=dict)
+    ablation: bool = False
+
+    @property
+    def slug(self) -> str:
+        return re.sub(r"[^a-z0-9]+", "-", self.label.lower()).strip("-")
+
+    @property
+    def needs_teacher(self) -> bool:
+        return self.model == "cf-lstm" and self.model_overrides.get("matching", "gmm") != "none"
+
+
+#: The ablation study of the method: pooling, matching, and mixture sizes.
+ABLATIONS: tuple[Variant, ...] = (
+    Variant("cf-lstm pooling=social", "cf-lstm", {"pooling": "social"}, ablation=True),
+    Variant("cf-lstm matching=direct", "cf-lstm", {"matching": "direct"}, ablation=True),
+    Variant("cf-lstm matching=none", "cf-lstm", {"matching": "none"}, ablation=True),
+    Variant("cf-lstm M_P=1", "cf-lstm", {"n_components": 1}, ablation=True),
+    Variant("cf-lstm M_P=8", "cf-lstm", {"n_components": 8}, ablation=True),
+    Variant("cf-lstm M_Q=1", "cf-lstm", {}, {"n_components": 1}, ablation=True),
+    Variant("cf-lstm M_Q=8", "cf-lstm", {}, {"n_components": 8}, ablation=True),
+)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Training budget applied to every learned model (``train:`` overrides)."""
+
+    max_epochs: int = 10
+    limit_train_batches: float = 1.0
+    patience: int = 3
+    teacher_epochs: int | None = None
+
+    def train_overrides(self, seed: int, teacher: bool = False) -> dict[str, Any]:
+        epochs = self.teacher_epochs if teacher and self.teacher_epochs else self.max_epochs
+        return {
+            "seed": seed,
+            "max_epochs": epochs,
+            "limit_train_batches": self.limit_train_batches,
+            "patience": self.patience,
+        }
+
+
+def variants_for(models: Sequence[str], ablations: bool) -> list[Variant]:
+    out = [Variant(m, m) for m in models]
+    if ablations:
+        out += list(ABLATIONS)
+    return out
+
+
+def training_splits(info: DatasetInfo, splits: Sequence[str]) -> dict[str, list[str]]:
+    """Which evaluation splits each training serves: one pooled training (e.g. all
+    synthetic scenarios) or one per split (ETH/UCY leave-one-out)."""
+    if info.train_split is not None:
+        return {info.train_split: list(splits)}
+    return {s: [s] for s in splits}
+
+
+@dataclass
+class Benchmark:
+    """One benchmark folder: plan, run (resumable), collect."""
+
+    dataset: str
+    data_dir: Path
+    out: Path
+    models: Sequence[str] = DEFAULT_MODELS
+    seeds: Sequence[int] = (0,)
+    splits: Sequence[str] | None = None
+    ablations: bool = True
+    budget: Budget = field(default_factory=Budget)
+    accelerator: str = "cpu"
+    devices: int | str = 1
+    log: Callable[[str], None] = print
+
+    def __post_init__(self) -> None:
+        self.info = get_dataset(self.dataset)
+        self.data_dir, self.out = Path(self.data_dir), Path(self.out)
+        splits = list(self.splits or self.info.splits)
+        bad = [s for s in splits if s not in self.info.splits]
+        if bad:
+            raise CftrajError(f"unknown split(s) {bad} for {self.dataset}")
+        self.splits = splits
+        if not self.seeds:
+            raise CftrajError("need at least one seed")
+        self.variants = variants_for(self.models, self.ablations)
+
+    # -- plan -------------------------------------------------------------------------
+    def units(self) -> list[tuple[Variant, str, list[str], int]]:
+        plan = []
+        for seed in self.seeds:
+            for train_split, eval_splits in training_splits(self.info, self.splits).items():
+                for v in self.variants:
+                    plan.append((v, train_split, eval_splits, seed))
+        return plan
+
+    def unit_path(self, v: Variant, split: str, seed: int) -> Path:
+        return self.out / "units" / f"{v.slug}__{split}__s{seed}.json"
+
+    def run_dir(self, v: Variant | str, split: str, seed: int) -> Path:
+        slug = v if isinstance(v, str) else v.slug
+        return self.out / "runs" / f"s{seed}" / split / slug
+
+    # -- run --------------------------------------------------------------------------
+    def run(self, progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+        check_writable(self.out / "results.json")
+        self.out.mkdir(parents=True, exist_ok=True)
+        entries: list[dict[str, Any]] = []
+        plan = self.units()
+        for i, (v, train_split, eval_splits, seed) in enumerate(plan):
+            path = self.unit_path(v, train_split, seed)
+            if path.is_file():
+                entries += json.loads(path.read_text())
+            else:
+                t0 = time.perf_counter()
+                self.log(
+                    f"[{i + 1}/{len(plan)}] {v.label} on {self.dataset}/{train_split}, seed {seed}"
+                )
+                unit = self._run_unit(v, train_split, eval_splits, seed)
+                for e in unit:
+                    e["seconds"] = round(time.perf_counter() - t0, 1)
+                write_json_atomic(path, unit)
+                entries += unit
+            if progress is not None:
+                progress(1)
+        return entries
+
+    def _teacher(self, v: Variant, split: str, seed: int) -> Path:
+        from cftraj.train.run import train
+
+        suffix = "-".join(f"{k}{val}" for k, val in sorted(v.teacher_overrides.items()))
+        run = self.run_dir("teacher" + (f"-{suffix}" if suffix else ""), split, seed)
+        return train(
+            "teacher",
+            self.dataset,
+            self.data_dir,
+            run,
+            split=split,
+            overrides={
+                "train": self.budget.train_overrides(seed, teacher=True),
+                "model": dict(v.teacher_overrides),
+            },
+            accelerator=self.accelerator,
+            devices=self.devices,
+            progress=False,
+        )
+
+    def _run_unit(
+        self, v: Variant, train_split: str, eval_splits: list[str], seed: int
+    ) -> list[dict[str, Any]]:
+        from cftraj.models import create_predictor
+        from cftraj.models.learned import available_models, load_predictor
+        from cftraj.train.run import train
+
+        if v.model in available_models():
+            teacher = self._teacher(v, train_split, seed) if v.needs_teacher else None
+            run = train(
+                v.model,
+                self.dataset,
+                self.data_dir,
+                self.run_dir(v, train_split, seed),
+                split=train_split,
+                overrides={
+                    "train": self.budget.train_overrides(seed),
+                    "model": dict(v.model_overrides),
+                },
+                teacher=teacher,
+                accelerator=self.accelerator,
+                devices=self.devices,
+                progress=False,
+            )
+            predictor = load_predictor(run)
+        else:
+            predictor = create_predictor(v.model)
+        unit = []
+        for split in eval_splits:
+            ws = self.info.load(self.data_dir, split, "test")
+            n, metrics = evaluate_windows(
+                predictor,
+                ws,
+                horizons=self.info.horizons,
+                geometry=self.info.collision,
+                collision_horizons=self.info.horizons,
+            )
+            unit.append(
+                {
+                    "model": v.model,
+                    "variant": v.label,
+                    "ablation": v.ablation,
+                    "dataset": self.dataset,
+                    "split": split,
+                    "seed": seed,
+                    "n_trajectories": n,
+                    "metrics": metrics,
+                }
+            )
+        return unit
+
+
+def with_averages(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Append an ``average`` entry per (variant, seed) over its evaluation splits."""
+    groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    for e in entries:
+        if e["split"] != "average":
+            groups.setdefault((e["variant"], e["seed"]), []).append(e)
+    out = list(entries)
+    for (variant, seed), group in groups.items():
+        if len(group) > 1:
+            avg = average_results(group)
+            avg.update({"variant": variant, "seed": seed, "ablation": group[0]["ablation"]})
+            out.append(avg)
+    return out
+
+
+#: Models drawn in the trajectory panels, when they are part of the run.
+PANEL_MODELS: tuple[str, ...] = ("cf-lstm", "cs-lstm", "s-gan")
+
+
+def write_report(
+    bench: Benchmark, entries: list[dict[str, Any]], command: str, elapsed_s: float
+) -> Path:
+    """results.json, report.md and figures/ in the benchmark folder; returns report.md."""
+    from cftraj.bench.report import report_tables
+    from cftraj.models import create_predictor
+    from cftraj.models.learned import available_models, load_predictor
+    from cftraj.train.run import versions
+    from cftraj.viz.figures import plot_horizon_curves, plot_trajectory_panels
+
+    entries = with_averages(entries)
+    write_json_atomic(bench.out / "results.json", entries)
+    figs = bench.out / "figures"
+    plot_horizon_curves(entries, figs / "horizons.png")
+    seed = bench.seeds[0]
+    train_of = {
+        s: t for t, evals in training_splits(bench.info, bench.splits).items() for s in evals
+    }
+    panel = [m for m in PANEL_MODELS if m in bench.models] or [bench.models[0]]
+    predictors = {}
+    for m in panel:
+        if m in available_models():
+            # Panels use one trained model per column: the first split's training.
+            run = bench.run_dir(Variant(m, m), train_of[bench.splits[0]], seed)
+            predictors[m] = load_predictor(run)
+        else:
+            predictors[m] = create_predictor(m)
+    if bench.info.train_split is not None:
+        scenes = {s: bench.info.load(bench.data_dir, s, "test") for s in bench.splits}
+    else:
+        scenes = {bench.splits[0]: bench.info.load(bench.data_dir, bench.splits[0], "test")}
+    plot_trajectory_panels(scenes, predictors, bench.info.collision, figs / "trajectories.png")
+
+    lines = [
+        f"# cftraj benchmark: {bench.dataset}",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Seeds: {', '.join(map(str, bench.seeds))}; training budget: {bench.budget}; "
+        f"wall time {elapsed_s / 60:.1f} min; versions: {versions()}.",
+        "",
+        "Values are mean ± std over seeds where there is more than one; the best entry of "
+        "each row is bold. Collision rates are % of evaluated trajectories; RMSE/ADE/FDE in "
+        "metres. Best-of-k picks the best sample per agent.",
+        "",
+    ]
+    for title, table in report_tables(entries):
+        lines += [f"## {title}", "", table, ""]
+    lines += [
+        "## Figures",
+        "",
+        "![collision rate and RMSE by horizon](figures/horizons.png)",
+        "",
+        "![trajectory panels](figures/trajectories.png)",
+        "",
+    ]
+    path = bench.out / "report.md"
+    from cftraj.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
+    return path

@@ -1,0 +1,99 @@
+"""``cftraj benchmark``: the full comparison on one dataset, resumable, with a report."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def _seeds(value: str) -> list[int]:
+    """``3`` means seeds 0, 1, 2; ``0,5,7`` lists them."""
+    try:
+        if "," in value:
+            return [int(v) for v in value.split(",") if v.strip()]
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds takes N or a list like 0,1,2; got {value!r}"
+        ) from None
+    if n < 1:
+        raise argparse.ArgumentTypeError("--seeds must be >= 1")
+    return list(range(n))
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from cftraj.bench.runner import DEFAULT_MODELS
+
+    p = sub.add_parser(
+        "benchmark",
+        help="train and evaluate every model on a dataset; tables and figures in a report",
+        description="Trains and evaluates each model on the same splits with the same seeds. "
+        "Resumable: the same command continues a killed run with the units already done.",
+    )
+    p.add_argument("--dataset", required=True, help="synthetic, ngsim or ethucy")
+    p.add_argument("--data-dir", required=True, type=Path)
+    p.add_argument(
+        "--out", type=Path, default=None, help="report folder (default ./benchmark-DATASET)"
+    )
+    p.add_argument("--models", default=",".join(DEFAULT_MODELS), help="comma-separated model names")
+    p.add_argument(
+        "--splits", default=None, help="comma-separated evaluation splits (default: all)"
+    )
+    p.add_argument(
+        "--seeds", type=_seeds, default=[0], help="N seeds (0..N-1) or a list (default 1)"
+    )
+    p.add_argument("--no-ablations", action="store_true", help="skip the CF-LSTM ablation variants")
+    p.add_argument(
+        "--max-epochs", type=int, default=10, help="epochs per learned model (default 10)"
+    )
+    p.add_argument(
+        "--teacher-epochs",
+        type=int,
+        default=None,
+        help="epochs for teachers (default: --max-epochs)",
+    )
+    p.add_argument(
+        "--limit-train-batches",
+        type=float,
+        default=1.0,
+        help="fraction (<=1) or number of training batches per epoch",
+    )
+    p.add_argument("--accelerator", default="cpu", help="cpu or gpu (Lightning)")
+    p.add_argument("--devices", default="1")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.bench.report import summary_lines
+    from cftraj.bench.runner import Benchmark, Budget, with_averages, write_report
+    from cftraj.viz.progress import progress_bar
+
+    out = args.out or Path(f"benchmark-{args.dataset}")
+    bench = Benchmark(
+        dataset=args.dataset,
+        data_dir=args.data_dir,
+        out=out,
+        models=[m.strip() for m in args.models.split(",") if m.strip()],
+        seeds=args.seeds,
+        splits=[s.strip() for s in args.splits.split(",")] if args.splits else None,
+        ablations=not args.no_ablations,
+        budget=Budget(
+            max_epochs=args.max_epochs,
+            limit_train_batches=args.limit_train_batches,
+            teacher_epochs=args.teacher_epochs,
+        ),
+        accelerator=args.accelerator,
+        devices=int(args.devices) if args.devices.isdigit() else args.devices,
+    )
+    t0 = time.perf_counter()
+    units = bench.units()
+    with progress_bar(f"benchmark {args.dataset}", total=len(units)) as advance:
+        entries = bench.run(progress=advance)
+    command = "cftraj " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    report = write_report(bench, entries, command, time.perf_counter() - t0)
+    print("\n".join(summary_lines(with_averages(entries))))
+    print(f"\nreport: {report}\nresults: {bench.out / 'results.json'}")
+    return 0
