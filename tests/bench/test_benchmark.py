@@ -17,7 +17,7 @@ def test_benchmark_runs_resumes_and_reports(tmp_path: Path, toy_dataset: Dataset
         out=tmp_path / "bm",
         models=["cv", "v-lstm"],
         seeds=[0, 1],
-        ablations=False,
+        ablations=(),
         budget=Budget(max_epochs=1),
         log=lambda s: None,
     )

@@ -76,11 +76,8 @@ class Budget:
         }
 
 
-def variants_for(models: Sequence[str], ablations: bool) -> list[Variant]:
-    out = [Variant(m, m) for m in models]
-    if ablations:
-        out += list(ABLATIONS)
-    return out
+def variants_for(models: Sequence[str], ablations: Sequence[Variant]) -> list[Variant]:
+    return [Variant(m, m) for m in models] + list(ablations)
 
 
 def training_splits(info: DatasetInfo, splits: Sequence[str]) -> dict[str, list[str]]:
@@ -101,7 +98,7 @@ class Benchmark:
     models: Sequence[str] = DEFAULT_MODELS
     seeds: Sequence[int] = (0,)
     splits: Sequence[str] | None = None
-    ablations: bool = True
+    ablations: Sequence[Variant] = ABLATIONS
     budget: Budget = field(default_factory=Budget)
     accelerator: str = "cpu"
     devices: int | str = 1

@@ -68,7 +68,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cftraj.bench.report import summary_lines
-    from cftraj.bench.runner import Benchmark, Budget, with_averages, write_report
+    from cftraj.bench.runner import ABLATIONS, Benchmark, Budget, with_averages, write_report
     from cftraj.viz.progress import progress_bar
 
     out = args.out or Path(f"benchmark-{args.dataset}")
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         models=[m.strip() for m in args.models.split(",") if m.strip()],
         seeds=args.seeds,
         splits=[s.strip() for s in args.splits.split(",")] if args.splits else None,
-        ablations=not args.no_ablations,
+        ablations=() if args.no_ablations else ABLATIONS,
         budget=Budget(
             max_epochs=args.max_epochs,
             limit_train_batches=args.limit_train_batches,
