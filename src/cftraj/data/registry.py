@@ -62,6 +62,12 @@ def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
     return ethucy.load_windows(data_dir, split, part)
 
 
+def _ngsim_load(data_dir: Path, split: str, part: str) -> WindowSet:
+    from cftraj.data import ngsim
+
+    return ngsim.load_windows(data_dir, split, part)
+
+
 DATASETS: dict[str, DatasetInfo] = {
     "ethucy": DatasetInfo(
         name="ethucy",
@@ -73,6 +79,16 @@ DATASETS: dict[str, DatasetInfo] = {
         load=_ethucy_load,
         # Pedestrians: a 9 x 9 grid of 0.8 m cells (7.2 m square) around each agent.
         grid={"kind": "metric", "n_lon": 9, "n_lat": 9, "cell_size": 0.8},
+    ),
+    "ngsim": DatasetInfo(
+        name="ngsim",
+        splits=("all-locations", "us-101", "i-80"),
+        default_split="all-locations",
+        horizons=(1.0, 2.0, 3.0, 4.0, 5.0),
+        collision=CollisionGeometry("box"),
+        load=_ngsim_load,
+        # The CS-LSTM 13 x 3 lane grid; cells come from the prepared windows.
+        grid={"kind": "lane"},
     ),
 }
 

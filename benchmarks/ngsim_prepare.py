@@ -1,0 +1,227 @@
+"""Time ``cftraj prepare ngsim`` per stage on synthetic data of the real format and size.
+
+Writes a synthetic NGSIM file (the CSV export with all six periods, or six per-period
+text files) of ``--rows`` rows: vehicles driving in six lanes of a 600 m section at
+10 Hz, changing lanes now and then, at a realistic density (``--spacing`` metres
+between vehicles in a lane, so the 13 x 3 grid holds as many neighbours as in the real
+data), with a few duplicate rows and gaps.  Then it prepares it in a child process
+(pinned to ``--cores`` CPUs) and prints the seconds per stage and the child's peak
+resident memory.
+
+    python benchmarks/ngsim_prepare.py --rows 2e6 --format csv --workdir /tmp/ngsim-bench
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+FOOT = 0.3048
+LANE_M = 3.7
+SECTION_M = 600.0
+N_LANES = 6
+#: (location, period key, file stem, local start hh:mm).
+PERIODS = (
+    ("us-101", "0750am-0805am", 7 * 60 + 50),
+    ("us-101", "0805am-0820am", 8 * 60 + 5),
+    ("us-101", "0820am-0835am", 8 * 60 + 20),
+    ("i-80", "0400-0415", 16 * 60),
+    ("i-80", "0500-0515", 17 * 60),
+    ("i-80", "0515-0530", 17 * 60 + 15),
+)
+#: 2005-06-15 00:00 Pacific daylight time, ms since the epoch (UTC-7).
+DAY0_MS = 1118818800000
+
+
+def synth_period(
+    n_rows: int, spacing: float, minute0: int, rng: np.random.Generator
+) -> pd.DataFrame:
+    """About ``n_rows`` rows of one period in the NGSIM column layout (feet)."""
+    concurrent = N_LANES * SECTION_M / spacing
+    n_frames = max(int(n_rows / concurrent), 900)
+    speed = rng.uniform(6.0, 20.0, size=int(2 * n_rows / (SECTION_M / 12.0 / 0.1)) + 10)
+    length = (SECTION_M / speed / 0.1).astype(np.int64)
+    n_veh = int(np.searchsorted(np.cumsum(length), n_rows)) + 1
+    speed, length = speed[:n_veh], length[:n_veh]
+    entry = rng.integers(1, n_frames, size=n_veh)
+    ptr = np.concatenate([[0], np.cumsum(length)])
+    veh = np.repeat(np.arange(n_veh), length)
+    k = np.arange(ptr[-1]) - ptr[veh]
+    t = k * 0.1
+    lane0 = rng.integers(0, N_LANES, size=n_veh)
+    change_t = rng.uniform(0, length * 0.1)
+    direction = rng.choice([-1, 0, 0, 1], size=n_veh)
+    direction[(lane0 + direction < 0) | (lane0 + direction >= N_LANES)] = 0
+    s = np.clip((t - change_t[veh]) / 4.0, 0.0, 1.0)
+    smooth = s * s * (3 - 2 * s)
+    x = (lane0[veh] + 0.5 + direction[veh] * smooth) * LANE_M + rng.normal(0, 0.05, len(t))
+    wobble = 0.5 * np.sin(t * 0.3 + veh)
+    y = speed[veh] * t + wobble
+    lane = np.clip((x // LANE_M).astype(np.int64) + 1, 1, N_LANES)
+    v_class = rng.choice([1, 2, 3], p=[0.01, 0.95, 0.04], size=n_veh)
+    v_len = np.where(v_class == 3, rng.uniform(30, 60, n_veh), rng.uniform(12, 18, n_veh))
+    v_wid = np.where(v_class == 3, 8.5, rng.uniform(5.5, 7.0, n_veh))
+    frame = entry[veh] + k
+    keep = frame <= n_frames + 600
+    # Defects as in the real data: a few duplicate rows and a few gaps.
+    keep &= ~((rng.random(len(t)) < 2e-4) & (k > 40))
+    rows = np.nonzero(keep)[0]
+    dup = rows[rng.random(len(rows)) < 2e-4]
+    rows = np.sort(np.concatenate([rows, dup]), kind="stable")
+    vid = veh[rows] + 1
+    vel = speed[veh[rows]] / FOOT
+    return pd.DataFrame(
+        {
+            "Vehicle_ID": vid,
+            "Frame_ID": frame[rows],
+            "Total_Frames": length[veh[rows]],
+            "Global_Time": DAY0_MS + minute0 * 60000 + frame[rows] * 100,
+            "Local_X": np.round(x[rows] / FOOT, 3),
+            "Local_Y": np.round(y[rows] / FOOT, 3),
+            "Global_X": np.round(6451000 + y[rows] / FOOT, 3),
+            "Global_Y": np.round(1873000 + x[rows] / FOOT, 3),
+            "v_length": np.round(v_len[veh[rows]], 1),
+            "v_Width": np.round(v_wid[veh[rows]], 1),
+            "v_Class": v_class[veh[rows]],
+            "v_Vel": np.round(vel, 2),
+            "v_Acc": 0.0,
+            "Lane_ID": lane[rows],
+            "O_Zone": 0,
+            "D_Zone": 0,
+            "Int_ID": 0,
+            "Section_ID": 0,
+            "Direction": 2,
+            "Movement": 1,
+            "Preceding": 0,
+            "Following": 0,
+            "Space_Headway": 0.0,
+            "Time_Headway": 0.0,
+        }
+    )
+
+
+def write_synthetic(workdir: Path, rows: int, fmt: str, spacing: float, seed: int) -> list[Path]:
+    """Write the synthetic inputs (or reuse them); returns the paths."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    rng = np.random.default_rng(seed)
+    workdir.mkdir(parents=True, exist_ok=True)
+    stamp = workdir / f"inputs-{fmt}-{rows}-{spacing}-{seed}.json"
+    if stamp.is_file():
+        return [Path(p) for p in json.loads(stamp.read_text())]
+    per = rows // len(PERIODS)
+    frames = []
+    paths: list[Path] = []
+    for loc, span, minute0 in PERIODS:
+        df = synth_period(per, spacing, minute0, rng)
+        if fmt == "txt":
+            folder = workdir / loc
+            folder.mkdir(exist_ok=True)
+            path = folder / f"trajectories-{span}.txt"
+            cols = [
+                c
+                for c in df.columns
+                if c not in ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction", "Movement")
+            ]
+            table = pa.Table.from_pandas(df[cols], preserve_index=False)
+            pcsv.write_csv(
+                table,
+                path,
+                write_options=pcsv.WriteOptions(
+                    include_header=False, delimiter=" ", quoting_style="none"
+                ),
+            )
+            paths.append(path)
+        else:
+            df["Location"] = loc
+            frames.append(df)
+    if fmt == "csv":
+        path = workdir / "NGSIM_synthetic.csv"
+        table = pa.Table.from_pandas(pd.concat(frames, ignore_index=True), preserve_index=False)
+        pcsv.write_csv(table, path, write_options=pcsv.WriteOptions(quoting_style="none"))
+        paths.append(path)
+    stamp.write_text(json.dumps([str(p) for p in paths]))
+    return paths
+
+
+def _child(args: argparse.Namespace) -> None:
+    if args.cores and hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))[: args.cores]
+        os.sched_setaffinity(0, cpus)
+    from cftraj.data.ngsim import prepare_ngsim
+
+    t0 = time.perf_counter()
+    report = prepare_ngsim(
+        json.loads(args.child_inputs), args.workdir / "prepared", stride_sec=args.stride
+    )
+    wall = time.perf_counter() - t0
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(
+        json.dumps(
+            {
+                "wall_sec": wall,
+                "peak_rss_mb": peak_kb / 1024,
+                "timings_sec": report["timings_sec"],
+                "rows_read": report["rows_read"],
+                "rows_kept": report["rows_kept"],
+                "parts": report["parts"],
+                "defects": report["defects"],
+            }
+        )
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rows", type=float, default=1e6, help="total rows (default 1e6)")
+    p.add_argument("--format", choices=("csv", "txt"), default="csv")
+    p.add_argument("--spacing", type=float, default=20.0, help="metres between vehicles in a lane")
+    p.add_argument("--stride", type=float, default=1.0, help="window stride, seconds")
+    p.add_argument("--cores", type=int, default=2, help="CPUs to pin the preparation to")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workdir", type=Path, default=Path("/tmp/cftraj-ngsim-bench"))
+    p.add_argument("--child-inputs", default=None, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child_inputs is not None:
+        _child(args)
+        return
+    t0 = time.perf_counter()
+    paths = write_synthetic(args.workdir, int(args.rows), args.format, args.spacing, args.seed)
+    print(f"inputs: {', '.join(map(str, paths))} ({time.perf_counter() - t0:.1f} s)")
+    mb = sum(p.stat().st_size for p in paths) / 2**20
+    cmd = [
+        sys.executable,
+        __file__,
+        "--workdir",
+        str(args.workdir),
+        "--stride",
+        str(args.stride),
+        "--cores",
+        str(args.cores),
+        "--child-inputs",
+        json.dumps([str(p) for p in paths]),
+    ]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"input size {mb:.0f} MB, rows read {res['rows_read']}, kept {res['rows_kept']}")
+    print(f"parts: {json.dumps(res['parts'])}")
+    print(f"defects: {json.dumps(res['defects'])}")
+    print(f"{'stage':<16}{'seconds':>10}")
+    for stage, sec in res["timings_sec"].items():
+        print(f"{stage:<16}{sec:>10.2f}")
+    print(f"{'total':<16}{res['wall_sec']:>10.2f}")
+    print(f"peak RSS {res['peak_rss_mb']:.0f} MB on {args.cores} cores")
+
+
+if __name__ == "__main__":
+    main()

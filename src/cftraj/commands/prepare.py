@@ -1,0 +1,137 @@
+"""``cftraj prepare <dataset>``: raw dataset files -> the cftraj dataset cache.
+
+One nested sub-command per dataset (``prepare ngsim``); adding a dataset means one more
+``_add_<name>`` function here.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from cftraj.errors import CftrajError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "prepare",
+        help="convert a dataset's raw files into the cftraj dataset cache",
+        description="Convert a dataset's raw files into windows (train/val/test .npz) "
+        "and a JSON report of what was read, dropped and produced.",
+    )
+    datasets = p.add_subparsers(dest="dataset", required=True, metavar="DATASET")
+    _add_ngsim(datasets)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _add_ngsim(datasets: argparse._SubParsersAction) -> None:
+    p = datasets.add_parser(
+        "ngsim",
+        help="NGSIM US-101 / I-80 (CSV export, per-period text files or CS-LSTM .mat)",
+        description="Prepare NGSIM US-101 and I-80 under the CS-LSTM protocol: 5 Hz, "
+        "3 s history, 5 s future, ego-centric windows with the 13 x 3 lane grid, a "
+        "70/10/20 split by vehicle within each period file.  Feet are converted to "
+        "metres.  Writes train.npz, val.npz, test.npz, tracks/<period>.parquet and "
+        "report.json (last).",
+    )
+    p.add_argument(
+        "--input",
+        required=True,
+        nargs="+",
+        type=Path,
+        metavar="FILE_OR_DIR",
+        help="the NGSIM CSV export, trajectories-<period>.txt files, folders of them, or "
+        "CS-LSTM's TrainSet/ValSet/TestSet.mat",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument(
+        "--location",
+        choices=("us-101", "i-80"),
+        default=None,
+        help="location of text files whose file or folder name does not say it",
+    )
+    p.add_argument(
+        "--stride",
+        type=_positive_float,
+        default=1.0,
+        help="seconds between window sample times, a multiple of 0.1 (default 1.0; "
+        "CS-LSTM uses every frame, 0.1, which is about 10x the disk and memory)",
+    )
+    p.add_argument(
+        "--split-method",
+        choices=("hash", "cslstm"),
+        default="hash",
+        help="hash: 70/10/20 of each period's vehicles by a hash of (period, id) "
+        "(default); cslstm: CS-LSTM's vehicle id ranges",
+    )
+    p.add_argument(
+        "--min-track",
+        type=_positive_float,
+        default=3.0,
+        help="drop tracks shorter than this many seconds (default 3.0)",
+    )
+    p.add_argument(
+        "--max-jump",
+        type=_positive_float,
+        default=25.0,
+        help="split a track where it moves more than this many metres in 0.1 s (default 25)",
+    )
+    p.add_argument(
+        "--write-mat",
+        choices=("7.3", "5"),
+        default=None,
+        help="also write CS-LSTM TrainSet/ValSet/TestSet.mat in this MAT-file version",
+    )
+    p.set_defaults(func=run)
+
+
+def _progress_factory() -> Callable[[str, int], object]:
+    from cftraj.viz.progress import progress_bar
+
+    @contextmanager
+    def factory(stage: str, total: int) -> Iterator[Callable[[int], None]]:
+        with progress_bar(stage, total=max(int(total), 1)) as advance:
+            yield advance
+
+    return factory
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.data.ngsim.pipeline import prepare_ngsim
+    from cftraj.io import check_writable
+
+    if args.dataset != "ngsim":  # pragma: no cover - argparse restricts the choice
+        raise CftrajError(f"unknown dataset {args.dataset!r}")
+    check_writable(args.out / "report.json")
+    report = prepare_ngsim(
+        args.input,
+        args.out,
+        location=args.location,
+        stride_sec=args.stride,
+        split_method=args.split_method,
+        min_track_sec=args.min_track,
+        max_jump_m=args.max_jump,
+        write_mat=args.write_mat,
+        progress=_progress_factory(),
+    )
+    samples = ", ".join(f"{k} {v}" for k, v in report["samples"].items())
+    print(f"prepared NGSIM into {args.out}: windows {samples} ({report['seconds_total']:.1f} s)")
+    dropped = report.get("rows_dropped")
+    if dropped:
+        print(
+            f"rows read {report['rows_read']}, kept {report['rows_kept']}, dropped "
+            + ", ".join(f"{k} {v}" for k, v in dropped.items())
+        )
+    print(f"wrote {args.out / 'report.json'}")
+    return 0

@@ -1,0 +1,373 @@
+"""Ego-centric windows of NGSIM tracks: the CS-LSTM grid, maneuvers, and the gather.
+
+One window per (ego, sample time ``t``): the ego is the first row; the other rows are
+the vehicles in its 13 x 3 grid at ``t`` (lanes left/same/right, 13 cells of 15 ft
+along the road, ``|dy| < 90 ft``).  Positions are gathered at 5 Hz, frames
+``t - 30, t - 28, ..., t + 50`` of the 10 Hz source: 16 observed points (``t``
+included) and 25 future ones.
+
+An ego needs its full 3 s history and at least the first future point (as CS-LSTM);
+it is *focal* (evaluated) only where all 25 future points exist.  Neighbours are never
+focal.  Everything is index arithmetic on :class:`~cftraj.data.ngsim.tracks.PeriodTracks`:
+no Python loop over vehicles, samples or rows.
+
+Grid cell convention (CS-LSTM's, the MATLAB column-major flattening of a 13 x 3 grid)::
+
+    cell = lane_index * 13 + lon_index
+    lane_index = Lane_ID(neighbour) - Lane_ID(ego) + 1   # 0 left, 1 same, 2 right
+    lon_index  = round((dy_ft + 90) / 15)                # 0 (90 ft behind) .. 12 (ahead)
+
+with ``dy = Local_Y(neighbour) - Local_Y(ego)`` at ``t`` and MATLAB's rounding (half
+away from zero); the ego itself would be cell 19 and is stored as -1.  CS-LSTM's
+``traj`` columns 9..47 (1-based) are cells 0..38 in this order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cftraj.data.ngsim.protocol import (
+    DECIMATION,
+    GRID_CELL_M,
+    GRID_CELLS_PER_LANE,
+    GRID_EPS_M,
+    GRID_HALF_M,
+    LAT_KEEP,
+    LAT_LEFT,
+    LAT_RIGHT,
+    LAT_WINDOW_FRAMES,
+    LON_BRAKE,
+    LON_BRAKE_RATIO,
+    LON_FUT_FRAMES,
+    LON_HIST_FRAMES,
+    LON_NORMAL,
+    PARTS,
+    SOURCE_DT,
+    SPEC,
+)
+from cftraj.data.ngsim.tracks import PeriodTracks
+from cftraj.data.windows import WindowSet, WindowSpec
+from cftraj.errors import DataError
+
+#: Rows gathered per chunk, bounding the temporary index arrays (about 330 B per row).
+_GATHER_CHUNK = 262_144
+
+#: Extras every NGSIM window set carries (per row).
+EXTRAS: tuple[str, ...] = ("grid_cell", "lane", "lat_maneuver", "lon_maneuver", "vehicle_id")
+
+
+def window_spec(stride_sec: float) -> WindowSpec:
+    """The CS-LSTM spec with windows every ``stride_sec``; ``min_focal=0`` because an
+    ego with a partial future still makes a (training) window."""
+    return WindowSpec(
+        dt=SPEC.dt, n_hist=SPEC.n_hist, n_fut=SPEC.n_fut, stride_sec=stride_sec, min_focal=0
+    )
+
+
+def stride_frames(stride_sec: float) -> int:
+    """Source frames between sample times (``stride_sec`` must be a multiple of 0.1 s)."""
+    k = stride_sec / SOURCE_DT
+    if not stride_sec > 0 or abs(k - round(k)) > 1e-6:
+        raise DataError(f"stride {stride_sec} s is not a positive multiple of {SOURCE_DT} s")
+    return int(round(k))
+
+
+def grid_cell(lane_offset: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """CS-LSTM grid cell of a neighbour (see the module docstring for the convention).
+
+    Args:
+        lane_offset: ``(...)`` int, neighbour Lane_ID minus ego Lane_ID.
+        dy: ``(...)`` float metres, neighbour Local_Y minus ego Local_Y (same frame).
+
+    Returns:
+        ``(...)`` int64 cell in 0..38, or -1 outside the grid (``|lane_offset| > 1`` or
+        ``|dy| >= 90 ft``).
+    """
+    lane_offset = np.asarray(lane_offset)
+    dy = np.asarray(dy, dtype=np.float64)
+    u = dy / GRID_CELL_M + (GRID_CELLS_PER_LANE - 1) / 2
+    # floor(u + 0.5) is MATLAB's round for u >= 0; the slack keeps a neighbour exactly on
+    # a half-cell boundary in feet from rounding down after the conversion to metres.
+    lon = np.floor(u + 0.5 + GRID_EPS_M / GRID_CELL_M).astype(np.int64)
+    inside = (np.abs(lane_offset) <= 1) & (np.abs(dy) < GRID_HALF_M - GRID_EPS_M)
+    return np.where(inside, (lane_offset + 1) * GRID_CELLS_PER_LANE + lon, -1)
+
+
+@dataclass(frozen=True, eq=False)
+class SampleIndex:
+    """The windows of one period as indices into its tracks (``W`` windows, ``M`` rows).
+
+    Attributes:
+        t_obs: ``(W,)`` int64 frame of the last observed point.
+        window_ptr: ``(W + 1,)`` int64 row ranges; the first row of a window is its ego.
+        row_agent: ``(M,)`` int64 agent index in the tracks.
+        row_cell: ``(M,)`` int8 grid cell, -1 for the ego.
+        part: ``(W,)`` int8 part of the ego (index into ``('train', 'val', 'test')``).
+    """
+
+    t_obs: np.ndarray
+    window_ptr: np.ndarray
+    row_agent: np.ndarray
+    row_cell: np.ndarray
+    part: np.ndarray
+
+    @property
+    def num_windows(self) -> int:
+        return int(len(self.t_obs))
+
+
+def sample_index(tracks: PeriodTracks, stride: int, frame0: int | None = None) -> SampleIndex:
+    """Egos and their grid neighbours at every sample time of one period.
+
+    Sample times are the frames ``frame0 + k * stride`` (``frame0`` defaults to the
+    period's first frame), shared by all vehicles so that the windows of one time form
+    one consistent scene.
+
+    Args:
+        tracks: the cleaned period.
+        stride: source frames between sample times.
+        frame0: the frame the sample grid starts from.
+
+    Returns:
+        Windows ordered by time, then ego ``agent_id``; rows in a window ordered ego
+        first, then by grid cell and ``agent_id``.
+    """
+    if frame0 is None:
+        frame0 = int(tracks.frame.min())
+    hist = (SPEC.n_hist - 1) * DECIMATION
+    on_grid = (tracks.frame - frame0) % stride == 0
+    srow = np.nonzero(on_grid)[0]  # rows at sample times
+    s_agent = tracks.row_agent[srow]
+    s_frame = tracks.frame[srow]
+    s_lane = tracks.lane[srow].astype(np.int64)
+    s_y = tracks.xy[srow, 1]
+    is_ego = (s_frame - tracks.first_frame[s_agent] >= hist) & (
+        tracks.last_frame[s_agent] - s_frame >= DECIMATION
+    )
+    ego = np.nonzero(is_ego)[0]  # indices into the sample rows
+    if len(ego) == 0:
+        return _empty_index()
+
+    # Sort sample rows by one float key (frame, lane, y); a margin of one lane on each
+    # side keeps lane +-1 lookups inside their frame's key range.
+    fidx = (s_frame - frame0) // stride
+    lane_min = int(s_lane.min()) - 1
+    span = int(s_lane.max()) - lane_min + 2
+    group = fidx * span + (s_lane - lane_min)
+    y0 = float(s_y.min())
+    big = 2.0 ** np.ceil(np.log2(float(s_y.max()) - y0 + 2 * GRID_HALF_M + 2.0))
+    key = group * big + (s_y - y0)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+
+    margin = GRID_HALF_M + 1e-3
+    lo_all, hi_all, ego_all = [], [], []
+    for d in (-1, 0, 1):
+        q = (group[ego] + d) * big + (s_y[ego] - y0)
+        lo_all.append(np.searchsorted(skey, q - margin, side="left"))
+        hi_all.append(np.searchsorted(skey, q + margin, side="right"))
+        ego_all.append(ego)
+    lo, hi, pe = np.concatenate(lo_all), np.concatenate(hi_all), np.concatenate(ego_all)
+    counts = hi - lo
+    starts = np.cumsum(counts) - counts
+    pair_ego = np.repeat(pe, counts)
+    pair_pos = np.arange(int(counts.sum())) - np.repeat(starts - lo, counts)
+    cand = order[pair_pos]
+    cell = grid_cell(s_lane[cand] - s_lane[pair_ego], s_y[cand] - s_y[pair_ego])
+    ok = (cand != pair_ego) & (cell >= 0) & (fidx[cand] == fidx[pair_ego])
+    pair_ego, cand, cell = pair_ego[ok], cand[ok], cell[ok]
+
+    # Windows in (time, ego agent_id) order; rows: ego, then by (cell, agent_id).
+    aid = tracks.agent_id
+    w_order = np.lexsort((aid[s_agent[ego]], fidx[ego]))
+    ego = ego[w_order]
+    win_of_sample = np.full(len(srow), -1, dtype=np.int64)
+    win_of_sample[ego] = np.arange(len(ego))
+    r_win = np.concatenate([np.arange(len(ego)), win_of_sample[pair_ego]])
+    r_sample = np.concatenate([ego, cand])
+    r_cell = np.concatenate([np.full(len(ego), -1, dtype=np.int64), cell])
+    r_order = np.lexsort((aid[s_agent[r_sample]], r_cell, r_win))
+    r_win, r_sample, r_cell = r_win[r_order], r_sample[r_order], r_cell[r_order]
+    ptr = np.zeros(len(ego) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(r_win, minlength=len(ego)), out=ptr[1:])
+    return SampleIndex(
+        t_obs=s_frame[ego].astype(np.int64),
+        window_ptr=ptr,
+        row_agent=s_agent[r_sample].astype(np.int64),
+        row_cell=r_cell.astype(np.int8),
+        part=tracks.part[s_agent[ego]].astype(np.int8),
+    )
+
+
+def _empty_index() -> SampleIndex:
+    z = np.zeros(0, dtype=np.int64)
+    return SampleIndex(z, np.zeros(1, np.int64), z, z.astype(np.int8), z.astype(np.int8))
+
+
+def maneuver_labels(
+    tracks: PeriodTracks, agent: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """CS-LSTM maneuver classes of agents at frames ``t`` (from the 10 Hz track).
+
+    Lateral: with ``lb``/``ub`` the frames 4 s before/after ``t`` clipped to the track,
+    *right* (2) if the lane id grows from ``t`` to ``ub`` or from ``lb`` to ``t``, else
+    *left* (1) if it shrinks, else *keep* (0).  Longitudinal: with ``lb`` 3 s before and
+    ``ub`` 5 s after (clipped), *braking* (1) if the mean future speed
+    ``(y[ub] - y[t]) / (ub - t)`` is below 0.8 x the mean history speed
+    ``(y[t] - y[lb]) / (t - lb)`` (compared as a ratio, like CS-LSTM's MATLAB code),
+    else *normal* (0); *normal* where ``t`` is a track end.
+
+    Args:
+        agent: ``(K,)`` agent indices; ``t``: ``(K,)`` frames where they exist.
+
+    Returns:
+        ``lat`` ``(K,)`` int8 and ``lon`` ``(K,)`` int8.
+    """
+    first, last = tracks.first_frame[agent], tracks.last_frame[agent]
+    lane = lambda f: tracks.lane[tracks.rows_at(agent, f)[0]]  # noqa: E731
+    y = lambda f: tracks.xy[tracks.rows_at(agent, f)[0], 1]  # noqa: E731
+    lb = np.maximum(t - LAT_WINDOW_FRAMES, first)
+    ub = np.minimum(t + LAT_WINDOW_FRAMES, last)
+    l_lb, l_t, l_ub = lane(lb), lane(t), lane(ub)
+    right = (l_ub > l_t) | (l_t > l_lb)
+    left = (l_ub < l_t) | (l_t < l_lb)
+    lat = np.where(right, LAT_RIGHT, np.where(left, LAT_LEFT, LAT_KEEP)).astype(np.int8)
+
+    lb = np.maximum(t - LON_HIST_FRAMES, first)
+    ub = np.minimum(t + LON_FUT_FRAMES, last)
+    y_t = y(t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v_hist = (y_t - y(lb)) / (t - lb)
+        v_fut = (y(ub) - y_t) / (ub - t)
+        brake = (v_fut / v_hist) < LON_BRAKE_RATIO
+    brake &= (ub != t) & (lb != t)
+    lon = np.where(brake, LON_BRAKE, LON_NORMAL).astype(np.int8)
+    return lat, lon
+
+
+def _pairs_as_items(xy: np.ndarray) -> np.ndarray:
+    """``(P, 2)`` float32 -> ``(P + 1,)`` uint64 (the bytes of each pair; last item 0)."""
+    out = np.zeros((len(xy) + 1, 2), dtype=np.float32)
+    out[:-1] = xy
+    return out.view(np.uint64)[:, 0]
+
+
+def gather_windows(
+    periods: Sequence[tuple[PeriodTracks, SampleIndex]],
+    part: str,
+    spec: WindowSpec,
+    scene_names: Sequence[str],
+    metadata: dict | None = None,
+) -> WindowSet:
+    """The windows of one part (``train``/``val``/``test``) of several periods.
+
+    The output arrays are allocated once and filled period by period in chunks, so the
+    peak memory is about the size of the result.
+
+    Args:
+        periods: (tracks, index) of each period.
+        part: which part's egos.
+        spec: the window spec (5 Hz, 16 + 25 points).
+        scene_names: all period keys; ``scene_index`` points into it.
+        metadata: stored on the result.
+    """
+    if part not in PARTS:
+        raise DataError(f"unknown part {part!r}; choose from {', '.join(PARTS)}")
+    code = PARTS.index(part)
+    selected = [np.nonzero(idx.part == code)[0] for _, idx in periods]
+    counts = [
+        int((idx.window_ptr[sel + 1] - idx.window_ptr[sel]).sum())
+        for (_, idx), sel in zip(periods, selected, strict=True)
+    ]
+    m, w, length = sum(counts), sum(len(s) for s in selected), spec.length
+    pos = np.zeros((m, length, 2), dtype=np.float32)
+    vel = np.zeros((m, length, 2), dtype=np.float32)
+    valid = np.zeros((m, length), dtype=bool)
+    focal = np.zeros(m, dtype=bool)
+    agent_index = np.zeros(m, dtype=np.int64)
+    agent_id = np.zeros(m, dtype=np.int64)
+    agent_type = np.zeros(m, dtype=np.int8)
+    extent = np.zeros((m, 2), dtype=np.float32)
+    extras = {
+        "grid_cell": np.full(m, -1, dtype=np.int8),
+        "lane": np.zeros(m, dtype=np.int16),
+        "lat_maneuver": np.full(m, -1, dtype=np.int8),
+        "lon_maneuver": np.full(m, -1, dtype=np.int8),
+        "vehicle_id": np.zeros(m, dtype=np.int64),
+    }
+    window_ptr = np.zeros(w + 1, dtype=np.int64)
+    scene_index = np.zeros(w, dtype=np.int64)
+    t_obs_frame = np.zeros(w, dtype=np.int64)
+    offsets = DECIMATION * np.arange(-(spec.n_hist - 1), spec.n_fut + 1, dtype=np.int64)
+    fut_frames = spec.n_fut * DECIMATION
+
+    r0 = w0 = 0
+    for (tracks, idx), sel, n_rows in zip(periods, selected, counts, strict=True):
+        if len(sel) == 0:
+            continue
+        starts = idx.window_ptr[sel]
+        sizes = idx.window_ptr[sel + 1] - starts
+        local = np.repeat(np.arange(len(sel)), sizes)
+        rows = np.arange(n_rows, dtype=np.int64) - (np.cumsum(sizes) - sizes)[local]
+        rows += starts[local]
+        ws_ = slice(w0, w0 + len(sel))
+        window_ptr[w0 + 1 : w0 + len(sel) + 1] = r0 + np.cumsum(sizes)
+        scene_index[ws_] = list(scene_names).index(tracks.name)
+        t_obs_frame[ws_] = idx.t_obs[sel]
+        # float32 (x, y) pairs seen as one 8-byte item each, with a zero item appended:
+        # absent points gather that item, so one take() fills values and zeros.
+        xy8 = _pairs_as_items(tracks.xy.astype(np.float32))
+        vel8 = _pairs_as_items(tracks.vel)
+        t_sel = idx.t_obs[sel]
+        types = tracks.agent_type
+        first, last = tracks.first_frame, tracks.last_frame
+        for c0 in range(0, n_rows, _GATHER_CHUNK):
+            c = slice(c0, min(c0 + _GATHER_CHUNK, n_rows))
+            out = slice(r0 + c.start, r0 + c.stop)
+            a = idx.row_agent[rows[c]]
+            t = t_sel[local[c]]
+            # Row of agent a at frame f is agent_ptr[a] + f - first[a] inside its track.
+            ok = (offsets[None, :] >= (first[a] - t)[:, None]) & (
+                offsets[None, :] <= (last[a] - t)[:, None]
+            )
+            src = (tracks.agent_ptr[a] - first[a] + t)[:, None] + offsets[None, :]
+            np.copyto(src, len(tracks.xy), where=~ok)
+            np.take(xy8, src, out=pos[out].view(np.uint64)[..., 0])
+            np.take(vel8, src, out=vel[out].view(np.uint64)[..., 0])
+            valid[out] = ok
+            cell = idx.row_cell[rows[c]]
+            is_ego = cell < 0
+            focal[out] = is_ego & (last[a] - t >= fut_frames)
+            agent_index[out] = a
+            agent_id[out] = tracks.agent_id[a]
+            agent_type[out] = types[a]
+            extent[out] = tracks.extent[a]
+            extras["grid_cell"][out] = cell
+            extras["lane"][out] = tracks.lane[tracks.agent_ptr[a] - first[a] + t]
+            extras["vehicle_id"][out] = tracks.vehicle_id[a]
+            ego_rows = np.nonzero(is_ego)[0]
+            lat, lon = maneuver_labels(tracks, a[ego_rows], t[ego_rows])
+            extras["lat_maneuver"][r0 + c.start + ego_rows] = lat
+            extras["lon_maneuver"][r0 + c.start + ego_rows] = lon
+        r0 += n_rows
+        w0 += len(sel)
+    return WindowSet(
+        pos=pos,
+        vel=vel,
+        valid=valid,
+        focal=focal,
+        agent_index=agent_index,
+        agent_id=agent_id,
+        agent_type=agent_type,
+        extent=extent,
+        window_ptr=window_ptr,
+        scene_index=scene_index,
+        t_obs_frame=t_obs_frame,
+        spec=spec,
+        scene_names=list(scene_names),
+        metadata=dict(metadata or {}),
+        extras=extras,
+    )

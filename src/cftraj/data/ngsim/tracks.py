@@ -1,0 +1,390 @@
+"""Clean one period's rows into gap-free tracks, vectorised, counting every defect.
+
+Real NGSIM data has duplicate (vehicle, frame) rows, gaps in a vehicle's frames,
+position jumps no vehicle can make in 0.1 s and vehicle ids reused for a second
+vehicle.  :func:`clean_period` handles each explicitly:
+
+* duplicate rows: the first in file order is kept;
+* a gap (missing frames) or an impossible jump (more than ``max_jump_m`` between
+  consecutive frames) ends a track: what follows becomes a separate agent;
+* tracks shorter than ``min_track_frames`` are dropped.
+
+The result, :class:`PeriodTracks`, stores each agent's rows contiguously and without
+gaps, so an agent's position at any frame is one index computation away.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cftraj.data.ngsim.protocol import (
+    FRACTIONS,
+    MAX_JUMP_M,
+    MIN_TRACK_SEC,
+    SOURCE_DT,
+    V_CLASS_TYPES,
+    location_of_period,
+)
+from cftraj.data.ngsim.raw import RawPeriod
+from cftraj.data.scene import AGENT_TYPES, Scene, scene_from_table
+from cftraj.errors import DataError
+from cftraj.io import atomic_path
+
+SPLIT_METHODS = ("hash", "cslstm")
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodTracks:
+    """Cleaned tracks of one period file at 10 Hz, metres; ``P`` rows, ``A`` agents.
+
+    Agent ``a`` owns rows ``agent_ptr[a]:agent_ptr[a+1]``, one per frame from
+    ``first_frame[a]`` on without gaps.  An agent is one gap-free piece of a vehicle's
+    track: a vehicle whose track was split keeps its ``Vehicle_ID`` as ``agent_id`` for
+    its first piece; later pieces get ids above the period's largest vehicle id.
+
+    Attributes:
+        name: period key, e.g. ``'i-80-0400-0415'``.
+        frame: ``(P,)`` int64 source Frame_ID.
+        xy: ``(P, 2)`` float64 metres (Local_X lateral, Local_Y longitudinal).
+        vel: ``(P, 2)`` float32 m/s, backward differences (forward at a track's start).
+        lane: ``(P,)`` int16 Lane_ID.
+        agent_ptr: ``(A + 1,)`` int64.
+        agent_id: ``(A,)`` int64, unique in the period.
+        vehicle_id: ``(A,)`` int64 source Vehicle_ID.
+        first_frame: ``(A,)`` int64.
+        extent: ``(A, 2)`` float32 (length, width) metres, from the track's first row.
+        v_class: ``(A,)`` int8 source v_Class (1 motorcycle, 2 auto, 3 truck).
+        part: ``(A,)`` int8 index into ``('train', 'val', 'test')`` of the vehicle.
+        defects: counts of what cleaning found (see :func:`clean_period`).
+    """
+
+    name: str
+    frame: np.ndarray
+    xy: np.ndarray
+    vel: np.ndarray
+    lane: np.ndarray
+    agent_ptr: np.ndarray
+    agent_id: np.ndarray
+    vehicle_id: np.ndarray
+    first_frame: np.ndarray
+    extent: np.ndarray
+    v_class: np.ndarray
+    part: np.ndarray
+    defects: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def location(self) -> str:
+        return location_of_period(self.name)
+
+    @property
+    def num_agents(self) -> int:
+        return int(len(self.agent_id))
+
+    @property
+    def num_rows(self) -> int:
+        return int(len(self.frame))
+
+    @property
+    def last_frame(self) -> np.ndarray:
+        """``(A,)`` int64 last frame of each agent."""
+        return self.first_frame + np.diff(self.agent_ptr) - 1
+
+    @property
+    def row_agent(self) -> np.ndarray:
+        """``(P,)`` int64 agent index of each row."""
+        return np.repeat(np.arange(self.num_agents), np.diff(self.agent_ptr))
+
+    @property
+    def agent_type(self) -> np.ndarray:
+        """``(A,)`` int8 codes into :data:`~cftraj.data.scene.AGENT_TYPES`."""
+        lookup = np.zeros(256, dtype=np.int8)
+        for code, name in V_CLASS_TYPES.items():
+            lookup[code] = AGENT_TYPES.index(name)
+        return lookup[self.v_class.astype(np.uint8)]
+
+    def rows_at(self, agent: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row index of ``agent`` at ``frame`` (broadcast), and whether it exists there.
+
+        Args:
+            agent: int agent indices, any shape.
+            frame: int frame ids, broadcastable with ``agent``.
+
+        Returns:
+            ``rows`` (int64, clipped into the agent's rows where absent) and ``ok`` (bool).
+        """
+        first = self.first_frame[agent]
+        n = self.agent_ptr[agent + 1] - self.agent_ptr[agent]
+        off = frame - first
+        ok = (off >= 0) & (off < n)
+        rows = self.agent_ptr[agent] + np.clip(off, 0, n - 1)
+        return rows, ok
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """Vectorised splitmix64 finaliser: a well-mixed uint64 hash of uint64 input."""
+    with np.errstate(over="ignore"):
+        z = x + np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return z ^ (z >> np.uint64(31))
+
+
+def assign_parts(
+    period: str,
+    vehicle_ids: np.ndarray,
+    method: str = "hash",
+    fractions: tuple[float, float, float] = FRACTIONS,
+) -> np.ndarray:
+    """Train/val/test part (0/1/2) of each vehicle of one period file, deterministic.
+
+    ``hash``: a seeded permutation per period: vehicles are ranked by a hash of
+    (period, vehicle id); the first 70 % are train, the next 10 % val, the rest test
+    (counts rounded), so the fractions hold to one vehicle.
+    ``cslstm``: CS-LSTM's preprocessing rule, by id range: ids up to ``round(0.7 *
+    max id)`` are train, up to ``round(0.8 * max id)`` val, the rest test (ids grow with
+    entry time, so this is close to a split by time).
+
+    Args:
+        period: period key (the hash seed).
+        vehicle_ids: ``(V,)`` int64 distinct vehicle ids of the period.
+
+    Returns:
+        ``(V,)`` int8 parts.
+    """
+    vehicle_ids = np.asarray(vehicle_ids, dtype=np.int64)
+    if method == "hash":
+        seed = np.uint64(zlib.crc32(period.encode()))
+        h = _splitmix64(vehicle_ids.astype(np.uint64) ^ _splitmix64(np.array([seed]))[0])
+        rank = np.empty(len(h), dtype=np.int64)
+        rank[np.lexsort((vehicle_ids, h))] = np.arange(len(h))
+        n = len(h)
+        bounds = np.floor(np.cumsum(fractions)[:2] * n + 0.5)
+    elif method == "cslstm":
+        rank = vehicle_ids
+        top = int(vehicle_ids.max()) if len(vehicle_ids) else 0
+        # MATLAB's round: half away from zero; ids up to the bound are in the part.
+        bounds = np.floor(np.cumsum(fractions)[:2] * top + 0.5) + 1
+    else:
+        raise DataError(f"unknown split method {method!r}; choose from {', '.join(SPLIT_METHODS)}")
+    return (rank >= bounds[0]).astype(np.int8) + (rank >= bounds[1]).astype(np.int8)
+
+
+def clean_period(
+    raw: RawPeriod,
+    *,
+    min_track_frames: int = round(MIN_TRACK_SEC / SOURCE_DT) + 1,
+    max_jump_m: float = MAX_JUMP_M,
+    split_method: str = "hash",
+) -> PeriodTracks:
+    """Gap-free tracks of one period, every defect counted, without Python loops.
+
+    Args:
+        raw: the period's rows (metres).
+        min_track_frames: shortest track kept (default 31 frames: 3 s at 10 Hz).
+        max_jump_m: longest plausible step between consecutive 0.1 s frames, metres.
+        split_method: see :func:`assign_parts`.
+
+    Returns:
+        The tracks; ``defects`` holds ``rows_in``, ``rows_invalid``, ``duplicate_rows``,
+        ``gaps`` (track splits at missing frames), ``jumps`` (splits at impossible
+        steps), ``short_tracks`` / ``short_track_rows`` (dropped), ``vehicles``,
+        ``vehicles_dropped`` (no track left), ``agents`` and ``rows_kept``.
+    """
+    vid, frame = raw.vehicle_id, raw.frame
+    n = len(frame)
+    defects: dict[str, int] = {"rows_in": n + raw.rows_invalid, "rows_invalid": raw.rows_invalid}
+    if n == 0:
+        raise DataError(f"{raw.source}: period {raw.name} has no valid rows")
+    if frame.min() < 0 or vid.min() < 0:
+        raise DataError(f"{raw.source}: negative Frame_ID or Vehicle_ID in period {raw.name}")
+    # One int64 key orders rows by (vehicle, frame); a stable sort keeps the file order
+    # among duplicates, so "first" means first in the file.
+    frame_span = int(frame.max()) + 1
+    if int(vid.max()) >= np.iinfo(np.int64).max // frame_span:
+        raise DataError(f"{raw.source}: Vehicle_ID or Frame_ID too large in period {raw.name}")
+    key = vid * frame_span + frame
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    keep = np.ones(n, dtype=bool)
+    keep[1:] = key[1:] != key[:-1]
+    defects["duplicate_rows"] = int(n - keep.sum())
+    order = order[keep]
+    vid, frame = vid[order], frame[order]
+    xy = np.stack([raw.x[order], raw.y[order]], axis=1)
+    all_vehicles = np.unique(vid)
+    defects["vehicles"] = int(len(all_vehicles))
+
+    same = vid[1:] == vid[:-1]
+    df = frame[1:] - frame[:-1]
+    step = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
+    gap = same & (df > 1)
+    jump = same & (df == 1) & (step > max_jump_m)
+    defects["gaps"] = int(gap.sum())
+    defects["jumps"] = int(jump.sum())
+    start = np.ones(len(vid), dtype=bool)
+    start[1:] = ~same | gap | jump
+    seg = np.cumsum(start) - 1
+    seg_len = np.bincount(seg)
+    long_seg = seg_len >= min_track_frames
+    defects["short_tracks"] = int((~long_seg).sum())
+    row_keep = long_seg[seg]
+    defects["short_track_rows"] = int((~row_keep).sum())
+
+    rows = order[row_keep]
+    vid, frame, xy, seg = vid[row_keep], frame[row_keep], xy[row_keep], seg[row_keep]
+    if len(rows) == 0:
+        raise DataError(
+            f"{raw.source}: period {raw.name} has no track of at least {min_track_frames} "
+            "frames after cleaning"
+        )
+    seg_start = np.nonzero(np.concatenate([[True], seg[1:] != seg[:-1]]))[0]
+    ptr = np.concatenate([seg_start, [len(rows)]]).astype(np.int64)
+    a_vid = vid[seg_start]
+    first_piece = np.concatenate([[True], a_vid[1:] != a_vid[:-1]])
+    extra_id = int(all_vehicles.max()) + np.cumsum(~first_piece)
+    agent_id = np.where(first_piece, a_vid, extra_id).astype(np.int64)
+    defects["vehicles_dropped"] = int(len(all_vehicles) - first_piece.sum())
+    defects["agents"] = int(len(agent_id))
+    defects["rows_kept"] = int(len(rows))
+
+    parts_of_vehicle = assign_parts(raw.name, all_vehicles, split_method)
+    part = parts_of_vehicle[np.searchsorted(all_vehicles, a_vid)]
+    first_rows = rows[seg_start]
+    extent = np.stack([raw.length[first_rows], raw.width[first_rows]], axis=1).astype(np.float32)
+    return PeriodTracks(
+        name=raw.name,
+        frame=frame,
+        xy=xy,
+        vel=track_velocity(xy, ptr),
+        lane=raw.lane[rows].astype(np.int16),
+        agent_ptr=ptr,
+        agent_id=agent_id,
+        vehicle_id=a_vid.astype(np.int64),
+        first_frame=frame[seg_start],
+        extent=extent,
+        v_class=raw.v_class[first_rows].astype(np.int8),
+        part=part.astype(np.int8),
+        defects=defects,
+    )
+
+
+def track_velocity(xy: np.ndarray, agent_ptr: np.ndarray, dt: float = SOURCE_DT) -> np.ndarray:
+    """Velocity of contiguous gap-free tracks by finite differences.
+
+    Backward difference ``(p[i] - p[i-1]) / dt``; at a track's first row the forward
+    difference; zero for a one-row track (as :func:`~cftraj.data.scene.finite_difference_velocity`).
+
+    Args:
+        xy: ``(P, 2)`` metres.
+        agent_ptr: ``(A + 1,)`` row ranges.
+
+    Returns:
+        ``(P, 2)`` float32 m/s.
+    """
+    vel = np.zeros(xy.shape, dtype=np.float64)
+    if len(xy) < 2:
+        return vel.astype(np.float32)
+    vel[1:] = (xy[1:] - xy[:-1]) / dt
+    starts = agent_ptr[:-1]
+    single = np.diff(agent_ptr) == 1
+    nxt = np.minimum(starts + 1, len(xy) - 1)
+    vel[starts] = np.where(single[:, None], 0.0, vel[nxt])
+    return vel.astype(np.float32)
+
+
+# -- the per-period track cache (parquet) --------------------------------------------------
+
+
+def tracks_table(tracks: PeriodTracks) -> pd.DataFrame:
+    """One row per (agent, frame): the cache layout, metres and m/s."""
+    a = tracks.row_agent
+    return pd.DataFrame(
+        {
+            "agent_id": tracks.agent_id[a],
+            "vehicle_id": tracks.vehicle_id[a],
+            "frame": tracks.frame,
+            "x": tracks.xy[:, 0],
+            "y": tracks.xy[:, 1],
+            "vx": tracks.vel[:, 0],
+            "vy": tracks.vel[:, 1],
+            "lane": tracks.lane,
+            "length": tracks.extent[a, 0],
+            "width": tracks.extent[a, 1],
+            "v_class": tracks.v_class[a],
+            "part": tracks.part[a],
+        }
+    )
+
+
+def save_tracks(tracks: PeriodTracks, path: str | Path) -> None:
+    """Write the cleaned tracks to parquet atomically (never pickle)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(tracks_table(tracks), preserve_index=False)
+    meta = {b"cftraj.period": tracks.name.encode(), b"cftraj.units": b"metres, m/s, 10 Hz"}
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+
+
+def load_tracks_cache(path: str | Path) -> PeriodTracks:
+    """Read a file written by :func:`save_tracks` back into :class:`PeriodTracks`."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: no such track cache")
+    try:
+        table = pq.read_table(path)
+        name = table.schema.metadata[b"cftraj.period"].decode()
+        df = table.to_pandas()
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises many types
+        raise DataError(f"{path}: not a cftraj NGSIM track cache: {exc}") from None
+    agent = df["agent_id"].to_numpy(np.int64)
+    start = np.nonzero(np.concatenate([[True], agent[1:] != agent[:-1]]))[0]
+    ptr = np.concatenate([start, [len(df)]]).astype(np.int64)
+    col = lambda c: df[c].to_numpy()  # noqa: E731
+    return PeriodTracks(
+        name=name,
+        frame=col("frame").astype(np.int64),
+        xy=np.stack([col("x"), col("y")], axis=1).astype(np.float64),
+        vel=np.stack([col("vx"), col("vy")], axis=1).astype(np.float32),
+        lane=col("lane").astype(np.int16),
+        agent_ptr=ptr,
+        agent_id=agent[start],
+        vehicle_id=col("vehicle_id")[start].astype(np.int64),
+        first_frame=col("frame")[start].astype(np.int64),
+        extent=np.stack([col("length")[start], col("width")[start]], axis=1).astype(np.float32),
+        v_class=col("v_class")[start].astype(np.int8),
+        part=col("part")[start].astype(np.int8),
+    )
+
+
+def tracks_to_scene(tracks: PeriodTracks, metadata: dict[str, Any] | None = None) -> Scene:
+    """The period as one dense :class:`~cftraj.data.scene.Scene` (dt 0.1 s), e.g. to plot
+    it or to cut it with :func:`~cftraj.data.windows.make_windows`."""
+    a = tracks.row_agent
+    table = pd.DataFrame(
+        {
+            "frame": tracks.frame,
+            "agent_id": tracks.agent_id[a],
+            "x": tracks.xy[:, 0],
+            "y": tracks.xy[:, 1],
+            "vx": tracks.vel[:, 0],
+            "vy": tracks.vel[:, 1],
+            "type": tracks.agent_type[a],
+            "length": tracks.extent[a, 0],
+            "width": tracks.extent[a, 1],
+        }
+    )
+    meta = {"name": tracks.name, "source": "ngsim", "location": tracks.location}
+    return scene_from_table(
+        table, SOURCE_DT, frame_step=1, metadata={**meta, **(metadata or {})}, where=tracks.name
+    )
