@@ -16,7 +16,15 @@ from cftraj.errors import CftrajError
 
 #: Modules under ``cftraj.commands``; each has ``add_parser(subparsers)`` that sets
 #: ``func`` to a callable taking the parsed arguments and returning an exit code.
-COMMANDS: tuple[str, ...] = ("evaluate", "train", "predict", "benchmark", "prepare")
+COMMANDS: tuple[str, ...] = (
+    "evaluate",
+    "train",
+    "predict",
+    "benchmark",
+    "prepare",
+    "simulate",
+    "stats",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

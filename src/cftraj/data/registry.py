@@ -62,6 +62,12 @@ def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
     return ethucy.load_windows(data_dir, split, part)
 
 
+def _synthetic_load(data_dir: Path, split: str, part: str) -> WindowSet:
+    from cftraj.data import synthetic
+
+    return synthetic.load_windows(data_dir, split, part)
+
+
 def _ngsim_load(data_dir: Path, split: str, part: str) -> WindowSet:
     from cftraj.data import ngsim
 
@@ -69,6 +75,18 @@ def _ngsim_load(data_dir: Path, split: str, part: str) -> WindowSet:
 
 
 DATASETS: dict[str, DatasetInfo] = {
+    "synthetic": DatasetInfo(
+        name="synthetic",
+        splits=("highway", "local", "intersection", "aggressive"),
+        default_split="highway",
+        horizons=(1.0, 2.0, 3.0, 4.0, 5.0),
+        collision=CollisionGeometry("box"),
+        load=_synthetic_load,
+        # Vehicles, also crossing at junctions: 13 x 7 cells of 4 m (52 m x 28 m).
+        grid={"kind": "metric", "n_lon": 13, "n_lat": 7, "cell_size": 4.0},
+        # One model learns all four scenarios and is evaluated on each.
+        train_split="all",
+    ),
     "ethucy": DatasetInfo(
         name="ethucy",
         splits=("eth", "hotel", "univ", "zara1", "zara2"),

@@ -1,0 +1,97 @@
+"""``cftraj simulate``: generate the synthetic SUMO driving benchmark."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from cftraj.errors import CftrajError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from cftraj.sim.generate import DEFAULT_CLIPS
+
+    p = sub.add_parser(
+        "simulate",
+        help="generate the synthetic SUMO driving dataset",
+        description="Simulate the four driving scenarios in SUMO (in-process, libsumo) and "
+        "write 8 s clips (3 s history + 5 s future, 10 Hz) as parquet shards plus a JSON "
+        "manifest.  Interrupted jobs resume: finished runs are skipped.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="dataset folder")
+    p.add_argument(
+        "--clips",
+        type=int,
+        default=DEFAULT_CLIPS,
+        help=f"about this many clips in total (default {DEFAULT_CLIPS}, the original size)",
+    )
+    p.add_argument(
+        "--scenarios",
+        default=None,
+        help="comma-separated subset of highway,local,intersection,aggressive (default all)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel simulation processes (default: CPU count, at most 8)",
+    )
+    p.add_argument(
+        "--shard",
+        default=None,
+        metavar="i/N",
+        help="simulate only runs i, i+N, i+2N... (split one dataset across machines)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.io import check_writable
+    from cftraj.sim.generate import (
+        default_workers,
+        generate_dataset,
+        parse_scenarios,
+        parse_shard,
+        pending_runs,
+    )
+    from cftraj.viz.progress import progress_bar
+
+    scenarios = parse_scenarios(args.scenarios)
+    shard = parse_shard(args.shard)
+    workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise CftrajError("--workers must be at least 1")
+    check_writable(args.out / "manifest.json")
+    # The plan is cheap: count the pending runs first so the bar knows its total.
+    todo = pending_runs(args.out, args.clips, scenarios, args.seed, shard)
+    with progress_bar(f"simulating {len(todo)} runs", total=len(todo)) as advance:
+        result = generate_dataset(
+            args.out,
+            args.clips,
+            scenarios,
+            seed=args.seed,
+            workers=workers,
+            shard=shard,
+            progress=lambda summary: advance(1),
+        )
+    runs = result["runs"]
+    steps = sum(r["vehicle_steps"] for r in runs)
+    wall = result["wall_s"]
+    rate = f", {steps / wall:,.0f} vehicle-steps/s" if wall > 0 and steps else ""
+    print(
+        f"simulated {len(runs)} runs ({result['skipped']} already done) in {wall:.1f} s"
+        f" with {workers} worker(s): {sum(r['clips'] for r in runs)} clips{rate}"
+    )
+    if result["manifest"] is None:
+        print(
+            f"shard {shard[0]}/{shard[1]} done; the manifest is written once all "
+            f"{result['planned']} runs are in {args.out} (rerun the same command without "
+            "--shard there after copying the other shards' runs/)"
+        )
+        return 0
+    from cftraj.commands.stats import format_stats
+
+    print(format_stats(result["manifest"]["stats"]))
+    print(f"wrote {args.out / 'manifest.json'}")
+    return 0
