@@ -107,3 +107,9 @@ def test_huge_frame_range_is_refused(tmp_path: Path) -> None:
         text += f"{10**6},{a},0,0\n"
     with pytest.raises(DataError, match="too large for one dense scene"):
         load_tracks(write(tmp_path, text), dt=0.1)
+
+
+def test_huge_coordinates_are_refused(tmp_path: Path) -> None:
+    text = "frame,agent_id,x,y\n0,1,0,0\n1,1,1e308,0\n"
+    with pytest.raises(DataError, match="line 3, column 'x': value '1e308' is implausibly large"):
+        load_tracks(write(tmp_path, text), dt=0.1)

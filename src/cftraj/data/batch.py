@@ -15,6 +15,7 @@ from torch import Tensor
 from torch.utils.data import Dataset
 
 from cftraj.data.windows import WindowSet
+from cftraj.errors import DataError
 
 
 @dataclass
@@ -75,6 +76,23 @@ class SceneBatch:
         }
         extras = {k: v.to(device, non_blocking=non_blocking) for k, v in self.extras.items()}
         return replace(self, **moved, extras=extras)
+
+    def check_finite(self) -> None:
+        """Refuse NaN/inf at the model boundary, naming the window and agent row.
+
+        Raises:
+            DataError: ``window W (row R of the batch): hist contains NaN/inf``.
+        """
+        for name in ("hist", "hist_vel", "fut", "extent"):
+            x = getattr(self, name)
+            bad = ~torch.isfinite(x).flatten(1).all(1)
+            if bool(bad.any()):
+                row = int(torch.nonzero(bad)[0, 0])
+                window = int(self.window_index[self.window[row]])
+                raise DataError(
+                    f"window {window} (row {row} of the batch, agent slot "
+                    f"{int(self.slot()[row])}): {name} contains NaN or inf"
+                )
 
     def slot(self) -> Tensor:
         """``(N,)`` position of each row within its window (0..A_max-1)."""

@@ -25,6 +25,10 @@ REQUIRED_COLUMNS: tuple[str, ...] = ("frame", "agent_id", "x", "y")
 OPTIONAL_NUMERIC: tuple[str, ...] = ("length", "width", "heading", "vx", "vy")
 OPTIONAL_COLUMNS: tuple[str, ...] = ("type", *OPTIONAL_NUMERIC)
 
+#: Coordinates, sizes and speeds beyond this (10,000 km; far beyond any real scene)
+#: are refused: they would overflow the float32 arrays models use.
+MAX_ABS_VALUE = 1e7
+
 
 def _row_label(path: Path, index: int, csv_header: bool) -> str:
     """Human row reference: CSV line number (header is line 1) or parquet row index."""
@@ -134,6 +138,14 @@ def validate_tracks(
                 )
             out[col] = values.astype(np.int64)
         else:
+            huge = np.abs(values) > MAX_ABS_VALUE
+            if huge.any():
+                i = int(np.argmax(huge))
+                raise DataError(
+                    f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
+                    f"value {raw.iloc[i]!r} is implausibly large (|value| > {MAX_ABS_VALUE:g}; "
+                    "positions are metres)"
+                )
             out[col] = values
     for col in ("length", "width"):
         if col in out and (out[col] <= 0).any():

@@ -103,6 +103,7 @@ class LearnedPredictor(LearnedModel, Predictor):
 
             c = self.context
             batch = scene_batch(batch, c.n_hist, c.n_fut, c.dt)
+        batch.check_finite()
         was_training = self.training
         self.eval()
         try:

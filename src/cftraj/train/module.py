@@ -50,6 +50,7 @@ class LitModel(pl.LightningModule):
         return batch.to(device)
 
     def _step(self, batch: SceneBatch, stage: str) -> Tensor:
+        batch.check_finite()
         out = self.model(batch)
         losses = self.model.loss(batch, out)
         on_step = stage == "train"

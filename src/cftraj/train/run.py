@@ -234,6 +234,8 @@ def train(
         num_sanity_val_steps=0,
     )
     last = ckpt_dir / "last.ckpt"
+    if last.is_file():
+        safe_load_checkpoint(last)  # refuse a tampered file before Lightning touches it
     with warnings.catch_warnings():
         for pattern in _QUIET:
             warnings.filterwarnings("ignore", message=pattern)
@@ -246,7 +248,7 @@ def train(
     if trainer.global_rank != 0:
         return out
     best = Path(checkpoint.best_model_path) if checkpoint.best_model_path else last
-    state = torch.load(best, map_location="cpu", weights_only=True)["state_dict"]
+    state = safe_load_checkpoint(best)["state_dict"]
     lit.load_state_dict(state)
     best_score = checkpoint.best_model_score
     meta = {
@@ -259,6 +261,21 @@ def train(
     write_json_atomic(out / "run.json", {"config": run_cfg, **meta})
     save_model(model, out, extra={"run": meta})
     return out
+
+
+def safe_load_checkpoint(path: Path) -> dict[str, Any]:
+    """``torch.load(weights_only=True)``: plain tensors and containers only, so a file
+    crafted to run code when unpickled is refused instead of executed."""
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises several types here
+        raise CftrajError(
+            f"{path}: refusing to load: not a plain-tensor checkpoint ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0]})"
+        ) from None
+    if not isinstance(data, dict) or "state_dict" not in data:
+        raise CftrajError(f"{path}: refusing to load: not a cftraj training checkpoint")
+    return data
 
 
 def _attach_teacher(model: LearnedModel, teacher: str | Path | None) -> None:
