@@ -69,14 +69,34 @@ def test_same_seed_same_weights(tmp_path: Path, toy_dataset: DatasetInfo) -> Non
         assert torch.equal(va, vb), k
 
 
-def test_resume_from_last_checkpoint(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
-    kw = {"overrides": {"train": {"max_epochs": 2, "batch_size": 16}}, "progress": False}
-    full = train("v-lstm", "toy", tmp_path, tmp_path / "full", **kw)
-    # Simulate a run killed after the checkpoint was written but before export.
-    (full / "model.safetensors").unlink()
-    (full / "run.json").unlink()
-    resumed = train("v-lstm", "toy", tmp_path, full, **kw)
-    assert (resumed / "model.safetensors").is_file()
+def test_resume_gives_the_uninterrupted_weights(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    kw = {"overrides": {"train": {"max_epochs": 3, "batch_size": 16}}, "progress": False}
+    full = load_predictor(train("v-lstm", "toy", tmp_path, tmp_path / "full", **kw))
+
+    class StopAfterOneEpoch(Exception):
+        pass
+
+    import lightning.pytorch as pl
+
+    class Kill(pl.Callback):
+        def on_train_epoch_end(self, trainer, pl_module):  # noqa: ANN001, ANN201
+            if trainer.current_epoch == 1:
+                raise StopAfterOneEpoch  # after last.ckpt of epoch 1 was written
+
+    from unittest import mock
+
+    real = pl.Trainer.__init__
+
+    def with_kill(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        k["callbacks"] = [*k["callbacks"], Kill()]
+        real(self, *a, **k)
+
+    with mock.patch.object(pl.Trainer, "__init__", with_kill), pytest.raises(StopAfterOneEpoch):
+        train("v-lstm", "toy", tmp_path, tmp_path / "killed", **kw)
+    assert not (tmp_path / "killed" / "model.safetensors").exists()
+    resumed = load_predictor(train("v-lstm", "toy", tmp_path, tmp_path / "killed", **kw))
+    for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(a, b), k
 
 
 def test_config_errors(tmp_path: Path, toy_dataset: DatasetInfo) -> None:

@@ -7,13 +7,14 @@ processes under DDP.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
 import torch
 from torch import Tensor
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, Sampler
 
 from cftraj.config import to_dict
 from cftraj.data.batch import SceneBatch, WindowDataset, identity_collate
@@ -97,11 +98,42 @@ class LitModel(pl.LightningModule):
         )
 
 
+class EpochSeededSampler(Sampler[int]):
+    """A random order that depends only on (seed, epoch).
+
+    Lightning calls :meth:`set_epoch` before every epoch, so a run resumed from a
+    checkpoint sees exactly the batches the uninterrupted run would have seen.
+    """
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.n, self.seed, self.epoch = n, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self) -> Iterator[int]:
+        gen = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=gen).tolist())
+
+
+class EpochSeed(pl.Callback):
+    """Re-seeds torch's global RNG at each epoch start from (seed, epoch), so noise drawn
+    by models (S-GAN, VAE) is the same after a resume as without one."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+
+    def on_train_epoch_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        torch.manual_seed(self.seed * 100_003 + trainer.current_epoch)
+
+
 class WindowDataModule(pl.LightningDataModule):
     """Train/val/test windows of one dataset split, batched by windows.
 
-    Shuffling draws from a generator seeded with ``seed``, so an epoch's order depends
-    on the seed only (and Lightning restores the loader state on resume).
+    Shuffling depends on (seed, epoch) only (:class:`EpochSeededSampler`).
     """
 
     def __init__(
@@ -124,12 +156,11 @@ class WindowDataModule(pl.LightningDataModule):
         return self._sets[part]
 
     def _loader(self, part: str, shuffle: bool) -> DataLoader:
-        gen = torch.Generator().manual_seed(self.seed) if shuffle else None
+        ds = WindowDataset(self.windows(part))
         return DataLoader(
-            WindowDataset(self.windows(part)),
+            ds,
             batch_size=self.batch_size,
-            shuffle=shuffle,
-            generator=gen,
+            sampler=EpochSeededSampler(len(ds), self.seed) if shuffle else None,
             collate_fn=identity_collate,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,

@@ -161,7 +161,7 @@ def train(
     from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger
 
-    from cftraj.train.module import LitModel, WindowDataModule
+    from cftraj.train.module import EpochSeed, LitModel, WindowDataModule
 
     # Lightning's INFO lines (GPU/TPU availability, tips) drown the progress output.
     for name in ("lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
@@ -221,7 +221,11 @@ def train(
         devices=devices,
         strategy=strategy,
         num_nodes=num_nodes,
-        callbacks=[EarlyStopping(monitor="val_loss", patience=tc.patience, mode="min"), checkpoint],
+        callbacks=[
+            EarlyStopping(monitor="val_loss", patience=tc.patience, mode="min"),
+            checkpoint,
+            EpochSeed(tc.seed),
+        ],
         # A resumed run logs into a new version_N folder instead of overwriting.
         logger=CSVLogger(out, name="logs"),
         deterministic=True,
