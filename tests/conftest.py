@@ -7,11 +7,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from cftraj.data import registry
 from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.scene import scene_from_table
 from cftraj.data.windows import WindowSet, WindowSpec, windows_from_scenes
+
+# Tiny test models gain nothing from intra-op threads, and OpenMP threads that spin on
+# a loaded machine make them many times slower: one thread keeps the suite fast.
+torch.set_num_threads(1)
 
 TOY_SPEC = WindowSpec(dt=0.4, n_hist=8, n_fut=12, min_focal=1)
 

@@ -80,7 +80,12 @@ def teacher_dir(tmp_path: Path) -> Path:
 
 
 def overrides(**model: object) -> dict:
-    return {"model": {"latent_dim": D, **model}, "train": {"max_epochs": 3, "batch_size": 8}}
+    # A small network keeps the suite fast; the mechanism does not depend on the width.
+    small = {"hidden_dim": 32, "decoder_dim": 32, "cpm_hidden": 32}
+    return {
+        "model": {"latent_dim": D, **small, **model},
+        "train": {"max_epochs": 3, "batch_size": 8},
+    }
 
 
 def l1_per_epoch(run: Path) -> list[float]:
