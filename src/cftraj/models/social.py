@@ -43,6 +43,11 @@ class SocialLSTMConfig:
         decoder_dim: decoder LSTM hidden size (128).
         pooling: ``social-conv`` (CS-LSTM), ``social`` (S-LSTM) or ``none`` (V-LSTM).
         grid: overrides the dataset's neighbour grid (GridSpec keyword arguments).
+        residual: the decoder's means are offsets from the constant-velocity
+            extrapolation of the last observed step rather than from the last position.
+            The target then starts at the right scale (vehicles cover 150 m in 5 s), so
+            short CPU trainings learn the interaction-driven deviations instead of
+            spending epochs on the drift; ``false`` gives the plain parameterisation.
     """
 
     embed_dim: int = 32
@@ -51,6 +56,7 @@ class SocialLSTMConfig:
     decoder_dim: int = 128
     pooling: Literal["social-conv", "social", "none"] = "social-conv"
     grid: dict[str, Any] | None = None
+    residual: bool = True
 
 
 class SocialLSTM(LearnedPredictor):
@@ -79,7 +85,10 @@ class SocialLSTM(LearnedPredictor):
 
     def decode(self, batch: SceneBatch, context: Tensor) -> ModelOutput:
         """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context."""
-        gaussian = gaussian_to_absolute(self.decoder(context, batch.fut.shape[1]), batch)
+        rel = self.decoder(context, batch.fut.shape[1])
+        if self.config.residual:
+            rel = torch.cat([rel[..., :2] + cv_offsets(batch, rel.shape[1]), rel[..., 2:]], -1)
+        gaussian = gaussian_to_absolute(rel, batch)
         return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
@@ -92,6 +101,15 @@ class SocialLSTM(LearnedPredictor):
         assert out.gaussian is not None
         nll = masked_mean_nll(out.gaussian, batch.fut, batch.fut_valid)
         return {"loss": nll, "nll": nll.detach()}
+
+
+def cv_offsets(batch: SceneBatch, n_fut: int) -> Tensor:
+    """``(N, F, 2)`` constant-velocity offsets from the last observed position, metres
+    (zero for an agent whose previous point is missing)."""
+    both = batch.hist_valid[:, -1] & batch.hist_valid[:, -2]
+    step = torch.where(both[:, None], batch.hist[:, -1] - batch.hist[:, -2], 0.0)
+    k = torch.arange(1, n_fut + 1, dtype=step.dtype, device=step.device)
+    return k[None, :, None] * step[:, None, :]
 
 
 def _cat(a: Tensor, b: Tensor) -> Tensor:

@@ -168,10 +168,11 @@ def train(
         logging.getLogger(name).setLevel(logging.WARNING)
     out = Path(out)
     info = get_dataset(dataset)
-    split = split or info.default_split
-    if split not in info.splits:
+    split = split or info.train_split or info.default_split
+    allowed = (*info.splits, *([info.train_split] if info.train_split else []))
+    if split not in allowed:
         raise CftrajError(
-            f"unknown split {split!r} for {dataset}; choose from {', '.join(info.splits)}"
+            f"unknown split {split!r} for {dataset}; choose from {', '.join(allowed)}"
         )
     check_writable(out / "config.yaml")
     cfg = effective_config(model_name, config_file, overrides)
