@@ -24,6 +24,8 @@ COMMANDS: tuple[str, ...] = (
     "prepare",
     "simulate",
     "stats",
+    "plot",
+    "demo",
 )
 
 

@@ -4,11 +4,14 @@ The result follows one JSON schema used by ``cftraj evaluate`` and every report:
 
     {"model", "dataset", "split", "n_trajectories",
      "metrics": {"ade", "fde", "rmse": {"1.0": ...}, "nll", "min_ade", "min_fde",
-                 "collision_rate": {"pred_pred", "pred_gt", "gt"}}}
+                 "collision_rate": {"pred_pred", "pred_gt", "gt"},
+                 "collision_rate_best_of_k": {...}}}
 
 Displacements are metres; collision rates are fractions (0..1) of the evaluated
 (agent, window) trajectories; NLL is nats per (agent, step).  Keys that do not apply
 (NLL for a point predictor, best-of-k without samples) are omitted.
+``collision_rate_best_of_k`` (models with samples) checks every agent's per-agent
+best-of-k sample (lowest ADE) instead of its mean prediction.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from cftraj.metrics import (
     MinADE,
     MinFDE,
     RMSEPerStep,
+    best_of_k_index,
     colliding_agents,
     colliding_agents_boxes,
     headings_from_motion,
@@ -113,6 +117,7 @@ class Evaluator:
         self.nll = GaussianNLL()
         self.min_ade, self.min_fde = MinADE(), MinFDE()
         self.collisions = {k: CollisionRate() for k in COLLISION_KINDS}
+        self.collisions_best = {k: CollisionRate() for k in COLLISION_KINDS}
         self.n_trajectories = 0
         self.has_gaussian = self.has_samples = False
         self.k: int | None = None
@@ -137,6 +142,11 @@ class Evaluator:
             self.k = int(prediction.samples.shape[1])
             self.min_ade.update(prediction.samples[f], gt, gt_ok)
             self.min_fde.update(prediction.samples[f], gt, gt_ok)
+            # Every row at its own best sample (rows without a valid future step: 0).
+            best = best_of_k_index(prediction.samples, batch.fut, batch.fut_valid)
+            picked = prediction.samples[torch.arange(batch.num_rows), best]
+            for kind, hit in batch_collisions(batch, picked, self.geometry).items():
+                self.collisions_best[kind].update(hit, f)
         for kind, hit in batch_collisions(batch, mean, self.geometry).items():
             self.collisions[kind].update(hit, f)
         for h, k in self.collision_steps.items():
@@ -160,6 +170,9 @@ class Evaluator:
             metrics["min_fde"] = _num(self.min_fde.compute())
             metrics["k"] = self.k
             metrics["best_of_k"] = "per agent"
+            metrics["collision_rate_best_of_k"] = {
+                k: _num(m.compute()) for k, m in self.collisions_best.items()
+            }
         metrics["collision_rate"] = {k: _num(m.compute()) for k, m in self.collisions.items()}
         if self.collisions_at:
             metrics["collision_rate_at"] = {

@@ -141,7 +141,12 @@ def _load_builtin() -> None:
 
 
 #: Modules defining learned models; adding a model adds its module here.
-BUILTIN_MODULES: list[str] = ["cftraj.models.social", "cftraj.models.cf_lstm"]
+BUILTIN_MODULES: list[str] = [
+    "cftraj.models.social",
+    "cftraj.models.cf_lstm",
+    "cftraj.models.teacher",
+    *(f"cftraj.models.baselines.{m}" for m in ("s_lstm", "cs_lstm", "s_gan", "vae")),
+]
 
 
 def model_class(name: str) -> type[LearnedModel]:

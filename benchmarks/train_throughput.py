@@ -1,0 +1,268 @@
+"""Training and evaluation throughput of the learned models on NGSIM-like windows (CPU).
+
+    python benchmarks/train_throughput.py [--models cs-lstm s-lstm s-gan vae v-lstm]
+        [--neighbours 1 5] [--steps 30] [--threads 2]
+        [--set cs-lstm:train_rows=ego] [--eval-batch-sizes 128 512 2048]
+
+A *sample* is one window: a focal ego and its neighbours.  Windows are synthesised
+(no NGSIM needed): 16 observed and 25 future points at 5 Hz of vehicles in three
+lanes, the ego first, each neighbour in its own cell of the 13 x 3 lane grid
+(``extras["grid_cell"] = lat * 13 + lon``, lon 0 farthest back, lat 0 farthest
+right, the ego's own cell 19 excluded), the number of neighbours Poisson-distributed
+around ``--neighbours`` (the measured mean is printed).  Models use their packaged
+defaults (``cftraj/configs/MODEL.yaml``) on the lane grid, without rotation
+augmentation (a highway has a fixed road frame), plus any ``--set MODEL:KEY=VALUE``.
+
+Reported per model and neighbour count:
+
+* ``train/s``: samples per second of training at batch 128 through the real trainer
+  (:class:`cftraj.train.module.LitModel` in a Lightning ``Trainer``, as ``cftraj
+  train`` runs it, with its ``DataLoader``), after ``--warmup`` steps;
+  ``load %``: the share of that time spent gathering batches in the loader;
+* ``loop/s``: the same steps in a bare PyTorch loop (gather, forward, loss, backward,
+  clipping, Adam), so the trainer's own overhead is visible;
+* ``eval/s``: prediction samples per second (gather + ``predict``, every row of every
+  window predicted, as evaluation needs) at the best of ``--eval-batch-sizes``.
+
+The load average is printed before and after: the numbers are only comparable between
+runs on an otherwise idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+import torch
+
+from cftraj.config import parse_overrides
+from cftraj.data.batch import SceneBatch, WindowDataset, collate_windows, identity_collate
+from cftraj.data.windows import WindowSet, WindowSpec
+from cftraj.models.learned import LearnedModel, ModelContext, build_model
+from cftraj.train.run import default_config
+
+#: NGSIM at 5 Hz: 3 s observed (16 points with the current one), 5 s predicted.
+SPEC = WindowSpec(dt=0.2, n_hist=16, n_fut=25, min_focal=0)
+LANE_WIDTH_M = 3.7
+CELL_LENGTH_M = 15 * 0.3048
+N_LON, N_LAT = 13, 3
+EGO_CELL = 1 * N_LON + 6
+
+
+def highway_windows(n_windows: int, mean_neighbours: float, seed: int = 0) -> WindowSet:
+    """``n_windows`` ego-centric highway windows (see the module docstring).
+
+    Vehicles drive along +y at 5..25 m/s with small accelerations and lateral noise;
+    lanes are ``LANE_WIDTH_M`` apart, lat 0 (rightmost) at the largest x.
+    """
+    rng = np.random.default_rng(seed)
+    n_nb = np.minimum(rng.poisson(mean_neighbours, n_windows), N_LON * N_LAT - 1)
+    counts = n_nb + 1
+    ptr = np.zeros(n_windows + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    m = int(ptr[-1])
+    window = np.repeat(np.arange(n_windows), counts)
+    ego = np.zeros(m, dtype=bool)
+    ego[ptr[:-1]] = True
+    # Distinct cells per window: rank random keys within each window, skip the ego's.
+    free = np.array([c for c in range(N_LON * N_LAT) if c != EGO_CELL])
+    keys = rng.random((n_windows, len(free))).argsort(axis=1)
+    slot = np.arange(m) - ptr[window] - 1  # 0.. for neighbours, -1 for the ego
+    cell = np.where(ego, -1, free[keys[window, np.maximum(slot, 0)]]).astype(np.int8)
+    lat = np.where(ego, 1, cell // N_LON)
+    lon = np.where(ego, 6, cell % N_LON)
+    length = SPEC.length
+    t = (np.arange(length) - (SPEC.n_hist - 1)) * SPEC.dt
+    x0 = rng.uniform(0, 20, n_windows)[window] + (1 - lat) * LANE_WIDTH_M
+    y0 = rng.uniform(0, 500, n_windows)[window] + (lon - 6) * CELL_LENGTH_M
+    speed = rng.uniform(5, 25, m)[:, None]
+    accel = rng.normal(0, 0.5, m)[:, None]
+    x = x0[:, None] + rng.normal(0, 0.05, (m, length))
+    y = y0[:, None] + speed * t + 0.5 * accel * t**2
+    pos = np.stack([x, y], axis=-1).astype(np.float32)
+    vel = np.gradient(pos, SPEC.dt, axis=1).astype(np.float32)
+    return WindowSet(
+        pos=pos,
+        vel=vel,
+        valid=np.ones((m, length), dtype=bool),
+        focal=ego,
+        agent_index=np.arange(m),
+        agent_id=np.arange(m),
+        agent_type=np.zeros(m, dtype=np.int8),
+        extent=np.tile(np.array([[4.5, 1.8]], dtype=np.float32), (m, 1)),
+        window_ptr=ptr,
+        scene_index=np.zeros(n_windows, dtype=np.int64),
+        t_obs_frame=np.arange(n_windows, dtype=np.int64),
+        spec=SPEC,
+        extras={
+            "grid_cell": cell,
+            "lat_maneuver": np.where(ego, rng.integers(0, 3, m), -1).astype(np.int8),
+            "lon_maneuver": np.where(ego, rng.integers(0, 2, m), -1).astype(np.int8),
+        },
+    )
+
+
+class _TimedWindows(WindowDataset):
+    """Accumulates the seconds spent gathering batches."""
+
+    def __init__(self, windows: WindowSet) -> None:
+        super().__init__(windows)
+        self.seconds = 0.0
+
+    def __getitems__(self, indices: list[int]) -> SceneBatch:
+        t0 = time.perf_counter()
+        batch = super().__getitems__(indices)
+        self.seconds += time.perf_counter() - t0
+        return batch
+
+
+def make_model(name: str, overrides: dict[str, Any]) -> LearnedModel:
+    cfg = {**default_config(name).get("model", {}), **overrides}
+    if "augment_rotation" in cfg:
+        cfg["augment_rotation"] = overrides.get("augment_rotation", False)
+    context = ModelContext(SPEC.n_hist, SPEC.n_fut, SPEC.dt, "highway", {"kind": "lane"})
+    torch.manual_seed(0)
+    return build_model(name, cfg, context)
+
+
+def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
+    """(samples/s, loader share) through LitModel + Trainer + DataLoader."""
+    import lightning.pytorch as pl
+
+    from cftraj.train.module import LitModel
+
+    data = _TimedWindows(ws)
+    loader = torch.utils.data.DataLoader(
+        data, batch_size=batch, shuffle=True, collate_fn=identity_collate, drop_last=True
+    )
+    marks: dict[str, float] = {}
+
+    class Clock(pl.Callback):
+        def on_train_batch_start(self, trainer, module, b, batch_idx):  # type: ignore[no-untyped-def]
+            if batch_idx == warmup:
+                marks["t0"], marks["load0"] = time.perf_counter(), data.seconds
+
+        def on_train_batch_end(self, trainer, module, out, b, batch_idx):  # type: ignore[no-untyped-def]
+            marks["t1"], marks["load1"] = time.perf_counter(), data.seconds
+
+    trainer = pl.Trainer(
+        max_steps=warmup + steps,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        deterministic=True,
+        gradient_clip_val=None if model.adversarial else 10.0,
+        callbacks=[Clock()],
+        num_sanity_val_steps=0,
+        limit_val_batches=0,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        trainer.fit(LitModel(model, lr=1e-3), train_dataloaders=loader)
+    # The first measured step's gather happened before its batch-start hook.
+    seconds = marks["t1"] - marks["t0"]
+    load = marks["load1"] - marks["load0"]
+    return (steps - 1) * batch / seconds, load / seconds
+
+
+def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
+    """(samples/s, loader share) of a bare PyTorch training loop."""
+    model.train()
+    rng = np.random.default_rng(0)
+    if model.adversarial:
+        opts = model.configure_adversarial_optimizers(1e-3)  # type: ignore[attr-defined]
+    else:
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    load = 0.0
+    for i in range(warmup + steps):
+        if i == warmup:
+            t0, load = time.perf_counter(), 0.0
+        ta = time.perf_counter()
+        b = collate_windows(ws, rng.choice(ws.num_windows, batch, replace=False))
+        load += time.perf_counter() - ta
+        if model.adversarial:
+            model.adversarial_step(b, opts, lambda loss: loss.backward())  # type: ignore[attr-defined]
+            continue
+        loss = model.loss(b, model(b))["loss"]
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        opt.step()
+    seconds = time.perf_counter() - t0
+    return steps * batch / seconds, load / seconds
+
+
+@torch.no_grad()
+def evaluate_rate(model: LearnedModel, ws: WindowSet, sizes: list[int], windows: int):
+    """{batch size: samples/s} of gather + predict over ``windows`` windows."""
+    model.eval()
+    rates = {}
+    for size in sizes:
+        for rep in range(2):  # the first pass warms oneDNN up for this shape
+            t0 = time.perf_counter()
+            for start in range(0, windows, size):
+                b = collate_windows(ws, np.arange(start, min(start + size, windows)))
+                model.predict(b)  # type: ignore[attr-defined]
+            if rep:
+                rates[size] = windows / (time.perf_counter() - t0)
+    return rates
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", nargs="+", default=["cs-lstm", "v-lstm", "s-lstm", "s-gan", "vae"])
+    ap.add_argument("--neighbours", nargs="+", type=float, default=[1.0, 5.0])
+    ap.add_argument("--batch-size", type=int, default=128)
+    ap.add_argument("--warmup", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--eval-batch-sizes", nargs="+", type=int, default=[128, 512, 2048])
+    ap.add_argument("--eval-windows", type=int, default=4096)
+    ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    ap.add_argument("--no-trainer", action="store_true", help="skip the Lightning measurement")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="MODEL:KEY=VALUE", help="model config"
+    )
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    per_model: dict[str, list[str]] = {}
+    for item in args.set:
+        name, _, kv = item.partition(":")
+        per_model.setdefault(name, []).append(f"model.{kv}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+        f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"
+    )
+    header = f"{'model':<10} {'nb':>4} {'train/s':>8} {'load %':>7} {'loop/s':>8} {'load %':>7}"
+    print(header + f" {'eval/s':>8} {'at batch':>8}")
+    n_windows = (args.warmup + args.steps + 1) * args.batch_size
+    for mean_nb in args.neighbours:
+        ws = highway_windows(max(n_windows, args.eval_windows), mean_nb)
+        nb = float(np.diff(ws.window_ptr).mean() - 1)
+        for name in args.models:
+            overrides = parse_overrides(per_model.get(name, [])).get("model", {})
+            model = make_model(name, overrides)
+            if args.no_trainer:
+                tr, tr_load = float("nan"), float("nan")
+            else:
+                tr, tr_load = train_trainer(model, ws, args.batch_size, args.warmup, args.steps)
+            model = make_model(name, overrides)
+            lp, lp_load = train_loop(model, ws, args.batch_size, args.warmup, args.steps)
+            rates = evaluate_rate(model, ws, args.eval_batch_sizes, args.eval_windows)
+            best = max(rates, key=rates.__getitem__)
+            print(
+                f"{name:<10} {nb:4.2f} {tr:8.0f} {100 * tr_load:7.1f} {lp:8.0f} "
+                f"{100 * lp_load:7.1f} {rates[best]:8.0f} {best:8d}",
+                flush=True,
+            )
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""``cftraj demo``: the method's claim on a laptop, in one command.
+
+Generates a small synthetic safety-critical dataset (all four scenarios) with SUMO,
+trains the teacher, CF-LSTM (and the same network without matching) and the
+baselines briefly, evaluates them, and writes a report folder: ``results.json``,
+``report.md`` and ``figures/``.  ``--fast`` is a smoke run of a few minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class DemoSize:
+    """Embedded defaults: dataset size and training budget of the demo."""
+
+    clips: int
+    max_epochs: int
+    teacher_epochs: int
+    limit_train_batches: float
+    models: tuple[str, ...]
+
+
+FULL = DemoSize(
+    clips=400,
+    max_epochs=8,
+    teacher_epochs=4,
+    limit_train_batches=1.0,
+    models=("cv", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae", "cf-lstm"),
+)
+FAST = DemoSize(
+    clips=80,
+    max_epochs=1,
+    teacher_epochs=1,
+    limit_train_batches=0.5,
+    models=("cv", "cs-lstm", "s-gan", "cf-lstm"),
+)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="simulate a small benchmark, train every model briefly, write a report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", type=Path, default=Path("cftraj-report"), help="report folder")
+    p.add_argument("--fast", action="store_true", help="a smoke run of a few minutes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2, help="parallel simulations (default 2)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cftraj.bench.report import summary_lines
+    from cftraj.bench.runner import ABLATIONS, Benchmark, Budget, with_averages, write_report
+    from cftraj.io import check_writable
+    from cftraj.models.learned import available_models
+    from cftraj.sim.generate import generate_dataset, pending_runs
+    from cftraj.viz.progress import progress_bar
+
+    size = FAST if args.fast else FULL
+    check_writable(args.out / "results.json")
+    t0 = time.perf_counter()
+    data = args.out / "data"
+    print(f"[1/3] simulating about {size.clips} clips with SUMO into {data}")
+    todo = len(pending_runs(data, size.clips, None, args.seed))
+    with progress_bar("simulate", total=todo) as advance:
+        generate_dataset(
+            data,
+            n_clips=size.clips,
+            seed=args.seed,
+            workers=args.workers,
+            progress=lambda _summary: advance(1),
+        )
+    known = set(available_models()) | {"cv"}
+    models = [m for m in size.models if m in known]
+    ablations = [v for v in ABLATIONS if v.label == "cf-lstm matching=none"]
+    bench = Benchmark(
+        dataset="synthetic",
+        data_dir=data,
+        out=args.out,
+        models=models,
+        seeds=[args.seed],
+        ablations=ablations if "cf-lstm" in models else (),
+        budget=Budget(
+            max_epochs=size.max_epochs,
+            teacher_epochs=size.teacher_epochs,
+            limit_train_batches=size.limit_train_batches,
+            patience=3,
+        ),
+    )
+    print(f"[2/3] training and evaluating {len(bench.units())} model variants")
+    with progress_bar("train + evaluate", total=len(bench.units())) as advance:
+        entries = bench.run(progress=advance)
+    print("[3/3] writing the report")
+    command = "cftraj " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    report = write_report(bench, entries, command, time.perf_counter() - t0)
+    print("\n".join(summary_lines(with_averages(entries))))
+    print(f"\nreport: {report} ({(time.perf_counter() - t0) / 60:.1f} min)")
+    return 0

@@ -1,0 +1,16 @@
+"""Published baselines behind the same predictor interface as CF-LSTM.
+
+One module per model, each registered by name for ``cftraj train NAME``:
+
+* ``s-lstm`` (:mod:`.s_lstm`): Social LSTM, social pooling of neighbour encodings
+  on an occupancy grid (Alahi et al. 2016);
+* ``cs-lstm`` (:mod:`.cs_lstm`): Convolutional Social LSTM with the optional
+  maneuver-conditioned decoder (Deo & Trivedi 2018);
+* ``s-gan`` (:mod:`.s_gan`): Social GAN, pool-net pooling, noise, variety loss and a
+  discriminator trained in alternation (Gupta et al. 2018);
+* ``vae`` (:mod:`.vae`): a conditional VAE, CF-LSTM's encoder–pooling–decoder with a
+  latent and no teacher.
+
+V-LSTM (``v-lstm``) lives with the family it ablates, in :mod:`cftraj.models.social`.
+:mod:`.augment` holds the random-rotation augmentation they share.
+"""

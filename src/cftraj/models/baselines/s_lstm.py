@@ -1,0 +1,57 @@
+"""S-LSTM (Alahi et al. 2016): social pooling of neighbour hidden states on a grid.
+
+The :class:`~cftraj.models.social.SocialLSTM` family with ``social`` pooling: the
+encodings of the neighbours in each cell of a grid around a row are summed, flattened
+and embedded (:class:`~cftraj.models.components.SocialPooling`), and the decoder reads
+``[own dynamics, pooled features]``.  As in the rest of the family the grid is pooled
+once, after the observed steps, rather than at every step as in the original (which
+pools again inside its recurrence); predictions are bivariate Gaussians per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from cftraj.data.batch import SceneBatch
+from cftraj.models.baselines.augment import with_random_rotation
+from cftraj.models.baselines.cv_residual import shift_by_cv
+from cftraj.models.learned import ModelOutput, register_model
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig
+
+__all__ = ["SLSTM", "SLSTMConfig"]
+
+
+@dataclass
+class SLSTMConfig(SocialLSTMConfig):
+    """S-LSTM hyperparameters (the encoder/decoder ones are inherited).
+
+    Attributes:
+        pooling: ``social`` (S-LSTM's grid pooling; the only choice).
+        augment_rotation: rotate each training window by a random angle
+            (:mod:`cftraj.models.baselines.augment`).
+        cv_residual: decode corrections to constant velocity
+            (:mod:`cftraj.models.baselines.cv_residual`) instead of positions
+            relative to the last observed one.
+    """
+
+    pooling: Literal["social"] = "social"
+    augment_rotation: bool = False
+    cv_residual: bool = False
+
+
+@register_model("s-lstm")
+class SLSTM(SocialLSTM):
+    """Social LSTM: encoder, social pooling, Gaussian LSTM decoder."""
+
+    Config = SLSTMConfig
+    config: SLSTMConfig
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        if self.training and self.config.augment_rotation:
+            return with_random_rotation(self._forward, batch)
+        return self._forward(batch)
+
+    def _forward(self, batch: SceneBatch) -> ModelOutput:
+        out = super().forward(batch)
+        return shift_by_cv(out, batch) if self.config.cv_residual else out

@@ -1,0 +1,193 @@
+"""A conditional VAE trajectory predictor: CF-LSTM's backbone with a latent, no teacher.
+
+The :class:`~cftraj.models.social.SocialLSTM` encoder and pooling give each row's
+context ``c``; a latent ``z`` (``z_dim``) enters the decoder as ``[c, z]``:
+
+* posterior ``q(z | c, future) = N(mu_q, diag(var_q))``: an LSTM over the true future
+  (relative to the last observed position) and a linear map of ``[c, f]``;
+* prior ``p(z | c)``: a learned Gaussian from ``c`` (``prior: learned``, default) or
+  ``N(0, I)`` (``prior: standard``);
+* decoder: the family's LSTM decoder of bivariate Gaussians on ``[c, z]``.
+
+Training minimises ``reconstruction + beta * KL(q || p)`` per row, with ``z`` drawn
+from the posterior by reparameterisation; the reconstruction is the Gaussian NLL
+(``recon: nll``) or the squared error of the means (``recon: l2``).  In eval mode
+``forward`` decodes the prior mean for ``mean``/``gaussian`` and ``eval_samples``
+prior draws for ``samples`` (their means); it never reads the future, and neither
+does the validation loss, which is the reconstruction loss of that prediction.
+
+This is the student without its teacher-matching term, so it isolates what a latent
+alone buys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import Tensor, nn
+
+from cftraj.data.batch import SceneBatch
+from cftraj.losses.gmm import kl_diag_gaussians
+from cftraj.metrics.nll import masked_mean_nll
+from cftraj.models.baselines.augment import with_random_rotation
+from cftraj.models.baselines.conv_pooling import occupied_variant
+from cftraj.models.baselines.cv_residual import shift_by_cv
+from cftraj.models.components import (
+    HistoryEncoder,
+    LSTMDecoder,
+    gaussian_to_absolute,
+    last_position,
+)
+from cftraj.models.learned import ModelContext, ModelOutput, register_model
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig
+
+__all__ = ["VAE", "VAEConfig", "masked_mean_sq_error"]
+
+#: Bounds of the latent log-variances: keeps ``exp`` finite and the KL well conditioned.
+LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
+
+
+@dataclass
+class VAEConfig(SocialLSTMConfig):
+    """CVAE hyperparameters (the encoder/pooling/decoder ones are inherited).
+
+    Attributes:
+        z_dim: latent width.
+        future_dim: hidden size of the posterior's LSTM over the future.
+        prior: ``learned`` (``p(z | context)``) or ``standard`` (``N(0, I)``).
+        beta: weight of the KL term.
+        recon: ``nll`` (bivariate Gaussian NLL) or ``l2`` (squared error of the means).
+        eval_samples: samples per row returned in eval mode (K).
+        augment_rotation: rotate each training window by a random angle.
+        cv_residual: decode corrections to constant velocity
+            (:mod:`cftraj.models.baselines.cv_residual`).
+        eval_seed: seed of the evaluation draws.
+    """
+
+    z_dim: int = 16
+    future_dim: int = 64
+    prior: Literal["learned", "standard"] = "learned"
+    beta: float = 1.0
+    recon: Literal["nll", "l2"] = "nll"
+    eval_samples: int = 20
+    augment_rotation: bool = False
+    cv_residual: bool = False
+    eval_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.z_dim < 1 or self.future_dim < 1 or self.eval_samples < 1 or self.beta < 0:
+            raise ValueError("z_dim, future_dim, eval_samples must be >= 1 and beta >= 0")
+
+
+def masked_mean_sq_error(pred: Tensor, gt: Tensor, mask: Tensor) -> Tensor:
+    """Mean squared distance over valid steps: ``(N, F, 2)``, ``(N, F, 2)``, ``(N, F)``
+    bool → scalar, square metres (0 if nothing is valid)."""
+    sq = torch.where(mask, (pred - gt).square().sum(-1), 0.0)
+    return sq.sum() / mask.sum().clamp_min(1)
+
+
+def _gaussian(params: Tensor) -> tuple[Tensor, Tensor]:
+    mu, logvar = params.chunk(2, dim=-1)
+    return mu, logvar.clamp(LOGVAR_MIN, LOGVAR_MAX).exp()
+
+
+@register_model("vae")
+class VAE(SocialLSTM):
+    """Conditional VAE on the encoder–pooling–decoder backbone."""
+
+    Config = VAEConfig
+    config: VAEConfig
+
+    def __init__(self, config: VAEConfig, context: ModelContext) -> None:
+        super().__init__(config, context)
+        # The same pooling and weights, computed faster (see its module).
+        self.pool = occupied_variant(self.pool)
+        self.future_encoder = HistoryEncoder(3, config.embed_dim, config.future_dim)
+        self.posterior = nn.Linear(self.context_dim + config.future_dim, 2 * config.z_dim)
+        if config.prior == "learned":
+            self.prior_net = nn.Sequential(
+                nn.Linear(self.context_dim, self.context_dim),
+                nn.LeakyReLU(0.1),
+                nn.Linear(self.context_dim, 2 * config.z_dim),
+            )
+        # The decoder also reads z, so it replaces the parent's.
+        self.decoder = LSTMDecoder(
+            self.context_dim + config.z_dim, config.decoder_dim, context.n_fut
+        )
+
+    def prior(self, context: Tensor) -> tuple[Tensor, Tensor]:
+        """Mean and variance ``(N, z_dim)`` of ``p(z | context)``."""
+        if self.config.prior == "standard":
+            zeros = context.new_zeros(context.shape[0], self.config.z_dim)
+            return zeros, torch.ones_like(zeros)
+        return _gaussian(self.prior_net(context))
+
+    def posterior_of(self, batch: SceneBatch, context: Tensor) -> tuple[Tensor, Tensor]:
+        """Mean and variance ``(N, z_dim)`` of ``q(z | context, future)`` (training only)."""
+        valid = batch.fut_valid
+        rel = batch.fut - last_position(batch)[:, None, :]
+        rel = torch.where(valid[..., None], rel, 0.0)
+        feat = self.future_encoder(torch.cat([rel, valid[..., None].to(rel.dtype)], dim=-1))
+        return _gaussian(self.posterior(torch.cat([context, feat], dim=-1)))
+
+    def decode_z(self, batch: SceneBatch, context: Tensor, z: Tensor) -> Tensor:
+        """Absolute Gaussians from ``context`` ``(N, C)`` and ``z`` ``(N, S, z_dim)``:
+        ``(N, S, F, 5)``."""
+        n, s = z.shape[:2]
+        inputs = torch.cat([context[:, None].expand(-1, s, -1), z], dim=-1).reshape(n * s, -1)
+        rel = self.decoder(inputs, batch.fut.shape[1]).view(n, s, -1, 5)
+        return gaussian_to_absolute(rel, batch)
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        if self.training and self.config.augment_rotation:
+            return with_random_rotation(self._forward, batch)
+        return self._forward(batch)
+
+    def _forward(self, batch: SceneBatch) -> ModelOutput:
+        out = self._predict(batch)
+        return shift_by_cv(out, batch) if self.config.cv_residual else out
+
+    def _predict(self, batch: SceneBatch) -> ModelOutput:
+        _, social, context = self.encode(batch)
+        mu_p, var_p = self.prior(context)
+        aux = {"social": social, "context": context, "mu_p": mu_p, "var_p": var_p}
+        if self.training:
+            mu_q, var_q = self.posterior_of(batch, context)
+            z = mu_q + var_q.sqrt() * torch.randn_like(mu_q)
+            gaussian = self.decode_z(batch, context, z[:, None])[:, 0]
+            aux.update(mu_q=mu_q, var_q=var_q)
+            return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
+        gen = torch.Generator(device=context.device)
+        first = int(batch.window_index[0]) if batch.num_windows else 0
+        gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
+        k = self.config.eval_samples
+        eps = torch.randn(context.shape[0], k, self.config.z_dim, generator=gen, device=gen.device)
+        z = torch.cat([mu_p[:, None], mu_p[:, None] + var_p.sqrt()[:, None] * eps.to(mu_p)], 1)
+        decoded = self.decode_z(batch, context, z)  # (N, 1 + K, F, 5)
+        gaussian = decoded[:, 0]
+        return ModelOutput(
+            mean=gaussian[..., :2], gaussian=gaussian, samples=decoded[:, 1:, :, :2], aux=aux
+        )
+
+    def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
+        assert out.gaussian is not None and out.mean is not None
+        mask = batch.fut_valid
+        if self.config.recon == "nll":
+            recon = masked_mean_nll(out.gaussian, batch.fut, mask)
+        else:
+            recon = masked_mean_sq_error(out.mean, batch.fut, mask)
+        losses = {"recon": recon.detach()}
+        if "mu_q" in out.aux:
+            kl = kl_diag_gaussians(
+                out.aux["mu_q"], out.aux["var_q"], out.aux["mu_p"], out.aux["var_p"]
+            )
+            # The ELBO of a row is the sum of its F steps' NLL plus its KL; the
+            # reconstruction here is a mean over steps, so the KL is divided by F too.
+            kl = kl.mean() / batch.fut.shape[1]
+            losses["kl"] = kl.detach()
+            losses["loss"] = recon + self.config.beta * kl
+        else:
+            losses["loss"] = recon
+        return losses

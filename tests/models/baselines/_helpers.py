@@ -1,0 +1,60 @@
+"""Shared by the baseline tests: a short training run on ``toy`` and its checks."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from cftraj.data.batch import SceneBatch, collate_windows
+from cftraj.data.registry import DatasetInfo
+from cftraj.models.learned import LearnedPredictor, load_predictor, save_model
+from cftraj.train.run import train
+
+
+def val_losses(run: Path) -> list[float]:
+    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
+        return [float(r["val_loss"]) for r in csv.DictReader(fh) if r.get("val_loss")]
+
+
+def short_run(
+    model: str,
+    tmp_path: Path,
+    model_cfg: dict[str, Any] | None = None,
+    epochs: int = 3,
+    **train_cfg: Any,
+) -> Path:
+    """Train ``model`` on ``toy`` (the ``toy_dataset`` fixture must be active)."""
+    overrides = {
+        "model": model_cfg or {},
+        "train": {
+            "max_epochs": epochs,
+            "batch_size": 32,
+            "lr": 3e-3,
+            "patience": epochs,
+            **train_cfg,
+        },
+    }
+    return train(model, "toy", tmp_path, tmp_path / model, overrides=overrides, progress=False)
+
+
+def toy_batch(info: DatasetInfo, tmp_path: Path, part: str = "test", n: int = 8) -> SceneBatch:
+    ws = info.load(tmp_path, "main", part)
+    return collate_windows(ws, np.arange(n))
+
+
+def assert_round_trip(run: Path, batch: SceneBatch, tmp_path: Path) -> LearnedPredictor:
+    """The exported model reloads, predicts the same, and saves and reloads again."""
+    model = load_predictor(run)
+    first = model.predict(batch)
+    save_model(model, tmp_path / "again")
+    again = load_predictor(tmp_path / "again").predict(batch)
+    torch.testing.assert_close(first.mean, again.mean)
+    for a, b in ((first.gaussian, again.gaussian), (first.samples, again.samples)):
+        assert (a is None) == (b is None)
+        if a is not None:
+            torch.testing.assert_close(a, b)
+    return model

@@ -1,0 +1,81 @@
+"""Random rotation: points, Gaussians (against explicit covariance matrices), batches."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from cftraj.metrics.nll import bivariate_gaussian_nll
+from cftraj.models.baselines.augment import (
+    rotate_batch,
+    rotate_gaussian,
+    rotate_output,
+    rotate_points,
+)
+from cftraj.models.learned import ModelOutput
+from tests.models.components._batches import random_batch
+
+
+def test_rotate_points_quarter_turn() -> None:
+    x = torch.tensor([[[1.0, 0.0], [0.0, 2.0]]])
+    c, s = torch.tensor([0.0]), torch.tensor([1.0])
+    torch.testing.assert_close(rotate_points(x, c, s), torch.tensor([[[0.0, 1.0], [-2.0, 0.0]]]))
+
+
+def test_rotate_gaussian_matches_r_sigma_rt() -> None:
+    gen = torch.Generator().manual_seed(0)
+    n = 50
+    params = torch.cat(
+        [
+            torch.randn(n, 2, generator=gen),
+            torch.rand(n, 2, generator=gen) + 0.1,
+            torch.rand(n, 1, generator=gen) * 1.8 - 0.9,
+        ],
+        dim=1,
+    ).double()
+    angle = torch.rand(n, generator=gen).double() * 2 * math.pi
+    out = rotate_gaussian(params, torch.cos(angle), torch.sin(angle))
+    for k in range(n):
+        mu, (sx, sy, rho) = params[k, :2].numpy(), params[k, 2:].numpy()
+        cov = np.array([[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]])
+        a = float(angle[k])
+        r = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        new_cov, new_mu = r @ cov @ r.T, r @ mu
+        nsx, nsy = math.sqrt(new_cov[0, 0]), math.sqrt(new_cov[1, 1])
+        want = [*new_mu, nsx, nsy, new_cov[0, 1] / (nsx * nsy)]
+        np.testing.assert_allclose(out[k].numpy(), want, rtol=1e-9, atol=1e-9)
+
+
+def test_nll_is_invariant_under_rotating_gaussian_and_target() -> None:
+    gen = torch.Generator().manual_seed(1)
+    params = torch.cat(
+        [
+            torch.randn(20, 2, generator=gen),
+            torch.rand(20, 2, generator=gen) + 0.2,
+            torch.rand(20, 1, generator=gen) - 0.5,
+        ],
+        dim=1,
+    )
+    target = torch.randn(20, 2, generator=gen)
+    c, s = torch.cos(torch.tensor(0.7)).expand(20), torch.sin(torch.tensor(0.7)).expand(20)
+    before = bivariate_gaussian_nll(params, target)
+    after = bivariate_gaussian_nll(rotate_gaussian(params, c, s), rotate_points(target, c, s))
+    torch.testing.assert_close(before, after, rtol=1e-5, atol=1e-5)
+
+
+def test_rotate_batch_per_window_and_back() -> None:
+    batch = random_batch(0, [3, 2])
+    angles = torch.tensor([math.pi / 2, math.pi])
+    rot = rotate_batch(batch, angles)
+    # Window 0 turns a quarter: (x, y) -> (-y, x); window 1 a half: (x, y) -> (-x, -y).
+    h = batch.hist
+    torch.testing.assert_close(rot.hist[:3], torch.stack([-h[:3, ..., 1], h[:3, ..., 0]], -1))
+    torch.testing.assert_close(rot.hist[3:], -h[3:])
+    assert rot.hist_valid is batch.hist_valid and rot.extras is batch.extras
+    out = ModelOutput(mean=rot.fut, samples=rot.fut[:, None].expand(-1, 4, -1, -1))
+    back = rotate_output(out, batch, -angles)
+    assert back.mean is not None and back.samples is not None
+    torch.testing.assert_close(back.mean, batch.fut)
+    torch.testing.assert_close(back.samples[:, 2], batch.fut)

@@ -1,0 +1,61 @@
+"""The conditional VAE: prior/posterior, eval without the future, training, export."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+from cftraj.data.registry import DatasetInfo
+from cftraj.models.baselines.vae import VAE, masked_mean_sq_error
+from cftraj.models.learned import ModelContext, build_model
+from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses
+from tests.models.components._batches import random_batch
+
+CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
+
+
+def test_eval_outputs_and_never_reads_the_future() -> None:
+    torch.manual_seed(0)
+    model = build_model("vae", {"eval_samples": 6, "hidden_dim": 16}, CTX)
+    assert isinstance(model, VAE)
+    batch = random_batch(0, [3, 2])
+    pred = model.predict(batch)
+    assert pred.mean.shape == (5, 3, 2) and pred.gaussian is not None
+    assert pred.samples is not None and pred.samples.shape == (5, 6, 3, 2)
+    corrupted = replace(batch, fut=batch.fut + 100.0, fut_valid=~batch.fut_valid)
+    again = model.predict(corrupted)
+    torch.testing.assert_close(again.mean, pred.mean)
+    torch.testing.assert_close(again.samples, pred.samples)
+
+
+def test_training_loss_is_reconstruction_plus_beta_kl() -> None:
+    torch.manual_seed(0)
+    model = build_model("vae", {"beta": 0.5, "hidden_dim": 16, "prior": "standard"}, CTX)
+    batch = random_batch(1, [3, 2])
+    model.train()
+    out = model(batch)
+    losses = model.loss(batch, out)
+    mu, var = out.aux["mu_q"], out.aux["var_q"]
+    # KL(N(mu, var) || N(0, I)) per row, computed again by hand, spread over F = 3 steps.
+    kl = 0.5 * (var + mu.square() - 1 - var.log()).sum(-1).mean() / 3
+    torch.testing.assert_close(losses["kl"], kl)
+    torch.testing.assert_close(losses["loss"], losses["recon"] + 0.5 * kl)
+    model.eval()
+    assert set(model.loss(batch, model(batch))) == {"loss", "recon"}
+
+
+def test_masked_mean_sq_error_by_hand() -> None:
+    pred = torch.tensor([[[1.0, 1.0], [3.0, 0.0]]])
+    gt = torch.zeros(1, 2, 2)
+    mask = torch.tensor([[True, False]])
+    assert float(masked_mean_sq_error(pred, gt, mask)) == 2.0
+
+
+def test_trains_on_toy_and_round_trips(toy_dataset: DatasetInfo, tmp_path: Path) -> None:
+    cfg = {"hidden_dim": 32, "decoder_dim": 32, "eval_samples": 5}
+    run = short_run("vae", tmp_path, cfg)
+    losses = val_losses(run)
+    assert len(losses) == 3 and losses[-1] < losses[0]
+    assert_round_trip(run, toy_batch(toy_dataset, tmp_path), tmp_path)
