@@ -35,6 +35,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="Congestion-aware, collision-free multi-agent trajectory prediction.",
     )
     parser.add_argument("--version", action="version", version=f"cftraj {__version__}")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads (default 1: at these model sizes extra threads gave "
+        "no speed-up on 2 cores and a large slow-down when the cores are shared; see "
+        "benchmarks/inference_latency.py --threads)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"cftraj.commands.{name}").add_parser(sub)
@@ -44,6 +52,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error("--threads must be >= 1")
+    import torch
+
+    torch.set_num_threads(args.threads)
     try:
         return int(args.func(args))
     except CftrajError as exc:
