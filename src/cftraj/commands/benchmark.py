@@ -45,7 +45,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--seeds", type=_seeds, default=[0], help="N seeds (0..N-1) or a list (default 1)"
     )
-    p.add_argument("--no-ablations", action="store_true", help="skip the CF-LSTM ablation variants")
+    p.add_argument(
+        "--ablations",
+        default="all",
+        help="CF-LSTM ablation variants: all (default), none, or a comma-separated list of "
+        "labels such as 'matching=none,pooling=social'",
+    )
     p.add_argument(
         "--max-epochs", type=int, default=10, help="epochs per learned model (default 10)"
     )
@@ -79,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         models=[m.strip() for m in args.models.split(",") if m.strip()],
         seeds=args.seeds,
         splits=[s.strip() for s in args.splits.split(",")] if args.splits else None,
-        ablations=() if args.no_ablations else ABLATIONS,
+        ablations=_ablations(args.ablations, ABLATIONS),
         budget=Budget(
             max_epochs=args.max_epochs,
             limit_train_batches=args.limit_train_batches,
@@ -97,3 +102,19 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(summary_lines(with_averages(entries))))
     print(f"\nreport: {report}\nresults: {bench.out / 'results.json'}")
     return 0
+
+
+def _ablations(text: str, known):  # noqa: ANN001, ANN202
+    """``all``, ``none`` or labels like ``matching=none`` (the part after 'cf-lstm ')."""
+    from cftraj.errors import CftrajError
+
+    if text == "all":
+        return known
+    if text == "none":
+        return ()
+    by_label = {v.label.removeprefix("cf-lstm "): v for v in known}
+    wanted = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in wanted if t not in by_label]
+    if bad:
+        raise CftrajError(f"unknown ablation(s) {bad}; known: {', '.join(by_label)}")
+    return [by_label[t] for t in wanted]
