@@ -28,17 +28,17 @@ class DemoSize:
 
 
 FULL = DemoSize(
-    clips=400,
-    max_epochs=8,
-    teacher_epochs=4,
+    clips=200,
+    max_epochs=3,
+    teacher_epochs=2,
     limit_train_batches=1.0,
     models=("cv", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae", "cf-lstm"),
 )
 FAST = DemoSize(
-    clips=80,
+    clips=120,
     max_epochs=1,
     teacher_epochs=1,
-    limit_train_batches=0.5,
+    limit_train_batches=1.0,
     models=("cv", "cs-lstm", "s-gan", "cf-lstm"),
 )
 
