@@ -31,13 +31,16 @@ def road_scene(n_agents: int, seed: int = 0, n_frames: int = 40, dt: float = 0.1
     speed = rng.uniform(20, 30, n_agents)
     f = np.arange(n_frames)
     x = x0[:, None] + speed[:, None] * dt * f[None]
-    df = pd.DataFrame({
-        "frame": np.tile(f, n_agents),
-        "agent_id": np.repeat(np.arange(n_agents), n_frames),
-        "x": x.reshape(-1),
-        "y": np.repeat(lane, n_frames),
-        "length": 4.5, "width": 1.8,
-    })
+    df = pd.DataFrame(
+        {
+            "frame": np.tile(f, n_agents),
+            "agent_id": np.repeat(np.arange(n_agents), n_frames),
+            "x": x.reshape(-1),
+            "y": np.repeat(lane, n_frames),
+            "length": 4.5,
+            "width": 1.8,
+        }
+    )
     return scene_from_table(df, dt)
 
 

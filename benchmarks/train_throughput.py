@@ -31,6 +31,7 @@ runs on an otherwise idle machine.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import time
 import warnings
@@ -229,6 +230,8 @@ def main() -> None:
         "--set", action="append", default=[], metavar="MODEL:KEY=VALUE", help="model config"
     )
     args = ap.parse_args()
+    for name in ("lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.ERROR)
     if args.threads:
         torch.set_num_threads(args.threads)
     per_model: dict[str, list[str]] = {}

@@ -141,3 +141,15 @@ def test_occupied_conv_pooling_equals_social_conv_pooling() -> None:
     for a, b in zip(grads_got, grads_want, strict=True):
         torch.testing.assert_close(a, b)
     assert isinstance(build_model("cs-lstm", {}, CTX).pool, OccupiedSocialConvPooling)
+
+
+def test_mse_weight_adds_the_means_squared_error() -> None:
+    torch.manual_seed(0)
+    model = build_model("cs-lstm", {"mse_weight": 0.5}, CTX)
+    batch = random_batch(4, [3, 2])
+    out = model(batch)
+    losses = model.loss(batch, out)
+    assert out.mean is not None
+    sq = (out.mean - batch.fut).square().sum(-1)[batch.fut_valid].mean()
+    torch.testing.assert_close(losses["mse"], sq)
+    torch.testing.assert_close(losses["loss"], losses["nll"] + 0.5 * sq)

@@ -20,6 +20,10 @@ concatenated with the one-hot maneuvers.
 on NGSIM (its loss is on the ego; neighbours, which have no grid of their own on the
 lane grid, are only encoded), and ``focal`` on the focal rows only; either decodes only
 those rows while training.  Prediction always covers every row.
+
+As in the rest of the family, ``residual`` (default true) makes the decoded means
+offsets from the constant-velocity extrapolation; ``residual: false`` is the published
+parameterisation (offsets from the last observed position).
 """
 
 from __future__ import annotations
@@ -36,10 +40,10 @@ from cftraj.errors import CftrajError
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
 from cftraj.models.baselines.conv_pooling import occupied_variant
-from cftraj.models.baselines.cv_residual import shift_by_cv
+from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import gaussian_to_absolute, last_heading
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
-from cftraj.models.social import SocialLSTM, SocialLSTMConfig
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig, cv_offsets
 
 __all__ = [
     "LAT_CLASSES",
@@ -75,6 +79,9 @@ class CSLSTMConfig(SocialLSTMConfig):
             :func:`maneuvers_from_trajectory`) or ``auto`` (extras where present and
             known, the trajectory elsewhere).
         maneuver_weight: weight of the maneuver cross-entropy against the NLL.
+        mse_weight: weight of the means' squared error added to the NLL (0: the
+            paper's NLL alone; the reference implementation pretrains on the squared
+            error alone before switching to the NLL).
         lane_change_m: lateral displacement (metres, across the last heading) by the
             end of the future that counts as a left/right maneuver when labels are
             derived from the trajectory (about half a lane).
@@ -83,8 +90,6 @@ class CSLSTMConfig(SocialLSTMConfig):
         train_rows: rows in the loss: ``all``, ``focal`` or ``ego`` (each window's
             first row; see the module docstring).
         augment_rotation: rotate each training window by a random angle.
-        cv_residual: decode corrections to constant velocity
-            (:mod:`cftraj.models.baselines.cv_residual`).
     """
 
     hidden_dim: int = 64
@@ -92,15 +97,21 @@ class CSLSTMConfig(SocialLSTMConfig):
     use_maneuvers: bool = False
     maneuver_labels: Literal["auto", "extras", "trajectory"] = "auto"
     maneuver_weight: float = 1.0
+    mse_weight: float = 0.0
     lane_change_m: float = 1.8
     brake_ratio: float = 0.8
     train_rows: Literal["all", "focal", "ego"] = "all"
     augment_rotation: bool = False
-    cv_residual: bool = False
 
     def __post_init__(self) -> None:
-        if self.maneuver_weight < 0 or not self.lane_change_m > 0 or not self.brake_ratio > 0:
-            raise ValueError("maneuver_weight must be >= 0, lane_change_m and brake_ratio > 0")
+        if (
+            min(self.maneuver_weight, self.mse_weight) < 0
+            or not self.lane_change_m > 0
+            or not self.brake_ratio > 0
+        ):
+            raise ValueError(
+                "maneuver_weight and mse_weight must be >= 0, lane_change_m and brake_ratio > 0"
+            )
 
 
 def maneuvers_from_trajectory(
@@ -219,9 +230,10 @@ class CSLSTM(SocialLSTM):
             aux["decoded"] = decoded
         else:
             rel = self.decoder(decoder_in, n_fut)
+        if self.config.residual:
+            rel = torch.cat([rel[..., :2] + cv_offsets(batch, n_fut), rel[..., 2:]], dim=-1)
         gaussian = gaussian_to_absolute(rel, batch)
-        out = ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
-        return shift_by_cv(out, batch) if self.config.cv_residual else out
+        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
 
     def _train_rows(self, batch: SceneBatch) -> Tensor | None:
         """``(N,)`` bool rows trained on, or None for all of them."""
@@ -240,6 +252,11 @@ class CSLSTM(SocialLSTM):
         nll = masked_mean_nll(out.gaussian, batch.fut, mask)
         losses = {"nll": nll.detach()}
         total = nll
+        if self.config.mse_weight > 0:
+            assert out.mean is not None
+            mse = masked_mean_sq_error(out.mean, batch.fut, mask)
+            total = total + self.config.mse_weight * mse
+            losses["mse"] = mse.detach()
         if self.config.use_maneuvers:
             lat_t, lon_t = self.maneuver_targets(batch)
             if rows is not None:

@@ -15,7 +15,6 @@ from typing import Literal
 
 from cftraj.data.batch import SceneBatch
 from cftraj.models.baselines.augment import with_random_rotation
-from cftraj.models.baselines.cv_residual import shift_by_cv
 from cftraj.models.learned import ModelOutput, register_model
 from cftraj.models.social import SocialLSTM, SocialLSTMConfig
 
@@ -30,14 +29,10 @@ class SLSTMConfig(SocialLSTMConfig):
         pooling: ``social`` (S-LSTM's grid pooling; the only choice).
         augment_rotation: rotate each training window by a random angle
             (:mod:`cftraj.models.baselines.augment`).
-        cv_residual: decode corrections to constant velocity
-            (:mod:`cftraj.models.baselines.cv_residual`) instead of positions
-            relative to the last observed one.
     """
 
     pooling: Literal["social"] = "social"
     augment_rotation: bool = False
-    cv_residual: bool = False
 
 
 @register_model("s-lstm")
@@ -49,9 +44,5 @@ class SLSTM(SocialLSTM):
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         if self.training and self.config.augment_rotation:
-            return with_random_rotation(self._forward, batch)
-        return self._forward(batch)
-
-    def _forward(self, batch: SceneBatch) -> ModelOutput:
-        out = super().forward(batch)
-        return shift_by_cv(out, batch) if self.config.cv_residual else out
+            return with_random_rotation(super().forward, batch)
+        return super().forward(batch)

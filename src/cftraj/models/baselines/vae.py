@@ -7,7 +7,9 @@ context ``c``; a latent ``z`` (``z_dim``) enters the decoder as ``[c, z]``:
   (relative to the last observed position) and a linear map of ``[c, f]``;
 * prior ``p(z | c)``: a learned Gaussian from ``c`` (``prior: learned``, default) or
   ``N(0, I)`` (``prior: standard``);
-* decoder: the family's LSTM decoder of bivariate Gaussians on ``[c, z]``.
+* decoder: the family's LSTM decoder of bivariate Gaussians on ``[c, z]``, its means
+  offsets from the constant-velocity extrapolation where ``residual`` (the family's
+  default) is set.
 
 Training minimises ``reconstruction + beta * KL(q || p)`` per row, with ``z`` drawn
 from the posterior by reparameterisation; the reconstruction is the Gaussian NLL
@@ -33,7 +35,7 @@ from cftraj.losses.gmm import kl_diag_gaussians
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
 from cftraj.models.baselines.conv_pooling import occupied_variant
-from cftraj.models.baselines.cv_residual import shift_by_cv
+from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import (
     HistoryEncoder,
     LSTMDecoder,
@@ -41,9 +43,9 @@ from cftraj.models.components import (
     last_position,
 )
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
-from cftraj.models.social import SocialLSTM, SocialLSTMConfig
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig, cv_offsets
 
-__all__ = ["VAE", "VAEConfig", "masked_mean_sq_error"]
+__all__ = ["VAE", "VAEConfig"]
 
 #: Bounds of the latent log-variances: keeps ``exp`` finite and the KL well conditioned.
 LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
@@ -61,8 +63,6 @@ class VAEConfig(SocialLSTMConfig):
         recon: ``nll`` (bivariate Gaussian NLL) or ``l2`` (squared error of the means).
         eval_samples: samples per row returned in eval mode (K).
         augment_rotation: rotate each training window by a random angle.
-        cv_residual: decode corrections to constant velocity
-            (:mod:`cftraj.models.baselines.cv_residual`).
         eval_seed: seed of the evaluation draws.
     """
 
@@ -73,19 +73,11 @@ class VAEConfig(SocialLSTMConfig):
     recon: Literal["nll", "l2"] = "nll"
     eval_samples: int = 20
     augment_rotation: bool = False
-    cv_residual: bool = False
     eval_seed: int = 0
 
     def __post_init__(self) -> None:
         if self.z_dim < 1 or self.future_dim < 1 or self.eval_samples < 1 or self.beta < 0:
             raise ValueError("z_dim, future_dim, eval_samples must be >= 1 and beta >= 0")
-
-
-def masked_mean_sq_error(pred: Tensor, gt: Tensor, mask: Tensor) -> Tensor:
-    """Mean squared distance over valid steps: ``(N, F, 2)``, ``(N, F, 2)``, ``(N, F)``
-    bool → scalar, square metres (0 if nothing is valid)."""
-    sq = torch.where(mask, (pred - gt).square().sum(-1), 0.0)
-    return sq.sum() / mask.sum().clamp_min(1)
 
 
 def _gaussian(params: Tensor) -> tuple[Tensor, Tensor]:
@@ -137,7 +129,11 @@ class VAE(SocialLSTM):
         ``(N, S, F, 5)``."""
         n, s = z.shape[:2]
         inputs = torch.cat([context[:, None].expand(-1, s, -1), z], dim=-1).reshape(n * s, -1)
-        rel = self.decoder(inputs, batch.fut.shape[1]).view(n, s, -1, 5)
+        n_fut = batch.fut.shape[1]
+        rel = self.decoder(inputs, n_fut).view(n, s, n_fut, 5)
+        if self.config.residual:
+            offset = cv_offsets(batch, n_fut)[:, None]
+            rel = torch.cat([rel[..., :2] + offset, rel[..., 2:]], dim=-1)
         return gaussian_to_absolute(rel, batch)
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
@@ -146,10 +142,6 @@ class VAE(SocialLSTM):
         return self._forward(batch)
 
     def _forward(self, batch: SceneBatch) -> ModelOutput:
-        out = self._predict(batch)
-        return shift_by_cv(out, batch) if self.config.cv_residual else out
-
-    def _predict(self, batch: SceneBatch) -> ModelOutput:
         _, social, context = self.encode(batch)
         mu_p, var_p = self.prior(context)
         aux = {"social": social, "context": context, "mu_p": mu_p, "var_p": var_p}
