@@ -69,3 +69,18 @@ def ethucy_dir() -> Path:
     if not path.is_dir():
         pytest.skip("ETH/UCY not at ../shared/data/ethucy")
     return path
+
+
+@pytest.fixture
+def vlstm_run(tmp_path: Path, toy_dataset: DatasetInfo) -> Path:
+    """A V-LSTM trained for one epoch on the toy dataset: a real run folder, fast."""
+    from cftraj.train.run import train
+
+    return train(
+        "v-lstm",
+        "toy",
+        tmp_path,
+        tmp_path / "run",
+        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
+        progress=False,
+    )

@@ -14,7 +14,6 @@ from cftraj.data.registry import DatasetInfo
 from cftraj.data.table import load_tracks
 from cftraj.models import create_predictor
 from cftraj.predict import predict_scene, scene_batch
-from cftraj.train.run import train
 
 from .conftest import toy_scene
 
@@ -42,15 +41,10 @@ def test_scene_batch_takes_the_last_frames(tmp_path: Path) -> None:
     assert list(ids) == list(scene.agent_ids[present]) and pred.mean.shape == (len(ids), 12, 2)
 
 
-def test_cli_predict_and_python_api(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
-    run = train(
-        "v-lstm",
-        "toy",
-        tmp_path,
-        tmp_path / "run",
-        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
-        progress=False,
-    )
+def test_cli_predict_and_python_api(
+    vlstm_run: Path, tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    run = vlstm_run
     tracks = write_tracks(tmp_path)
     out = tmp_path / "pred.csv"
     assert (
@@ -80,18 +74,11 @@ def test_cli_predict_and_python_api(tmp_path: Path, toy_dataset: DatasetInfo) ->
 
 
 def test_cli_predict_bad_input(
-    tmp_path: Path, toy_dataset: DatasetInfo, capsys: pytest.CaptureFixture[str]
+    vlstm_run: Path, tmp_path: Path, toy_dataset: DatasetInfo, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("frame,agent,x,y\n0,1,0,0\n")
-    run = train(
-        "v-lstm",
-        "toy",
-        tmp_path,
-        tmp_path / "run",
-        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
-        progress=False,
-    )
+    run = vlstm_run
     assert (
         main(
             [

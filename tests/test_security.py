@@ -58,29 +58,19 @@ def test_crafted_pickle_checkpoint_is_refused(
     assert not marker.exists()
 
 
-def test_corrupt_safetensors_is_a_clear_error(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
-    run = train(
-        "v-lstm",
-        "toy",
-        tmp_path,
-        tmp_path / "run",
-        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
-        progress=False,
-    )
+def test_corrupt_safetensors_is_a_clear_error(
+    vlstm_run: Path, tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    run = vlstm_run
     (run / "model.safetensors").write_bytes(b"\x00" * 64)
     with pytest.raises(CftrajError, match="not a valid safetensors file"):
         load_predictor(run)
 
 
-def test_nan_in_a_batch_names_the_window(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
-    run = train(
-        "v-lstm",
-        "toy",
-        tmp_path,
-        tmp_path / "run",
-        overrides={"train": {"max_epochs": 1, "batch_size": 16}},
-        progress=False,
-    )
+def test_nan_in_a_batch_names_the_window(
+    vlstm_run: Path, tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    run = vlstm_run
     batch = collate_windows(toy_dataset.load(tmp_path, "main", "test"), [3, 4])
     batch.hist[-1, 2, 0] = float("nan")
     with pytest.raises(
