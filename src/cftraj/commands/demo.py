@@ -28,9 +28,9 @@ class DemoSize:
 
 
 FULL = DemoSize(
-    clips=200,
-    max_epochs=3,
-    teacher_epochs=2,
+    clips=600,
+    max_epochs=10,
+    teacher_epochs=5,
     limit_train_batches=1.0,
     models=("cv", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae", "cf-lstm"),
 )
