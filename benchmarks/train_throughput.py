@@ -22,10 +22,13 @@ Reported per model and neighbour count:
 * ``loop/s``: the same steps in a bare PyTorch loop (gather, forward, loss, backward,
   clipping, Adam), so the trainer's own overhead is visible;
 * ``eval/s``: prediction samples per second (gather + ``predict``, every row of every
-  window predicted, as evaluation needs) at the best of ``--eval-batch-sizes``.
+  window predicted, as evaluation needs) at the best of ``--eval-batch-sizes``;
+* ``cpu/s``: the same per CPU second of this process (``time.process_time``).  On a
+  machine shared with other jobs the wall-clock rates swing with their load, while
+  with ``--threads 1`` this one approximates the rate of one uncontended core.
 
-The load average is printed before and after: the numbers are only comparable between
-runs on an otherwise idle machine.
+The load average is printed before and after: wall-clock rates are only comparable
+between runs on an otherwise idle machine.
 """
 
 from __future__ import annotations
@@ -173,7 +176,8 @@ def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, s
 
 
 def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
-    """(samples/s, loader share) of a bare PyTorch training loop."""
+    """(samples/s, samples per CPU second of this process, loader share) of a bare
+    PyTorch training loop."""
     model.train()
     rng = np.random.default_rng(0)
     if model.adversarial:
@@ -183,7 +187,7 @@ def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, step
     load = 0.0
     for i in range(warmup + steps):
         if i == warmup:
-            t0, load = time.perf_counter(), 0.0
+            t0, c0, load = time.perf_counter(), time.process_time(), 0.0
         ta = time.perf_counter()
         b = collate_windows(ws, rng.choice(ws.num_windows, batch, replace=False))
         load += time.perf_counter() - ta
@@ -195,23 +199,25 @@ def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, step
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
         opt.step()
-    seconds = time.perf_counter() - t0
-    return steps * batch / seconds, load / seconds
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return steps * batch / seconds, steps * batch / cpu, load / seconds
 
 
 @torch.no_grad()
 def evaluate_rate(model: LearnedModel, ws: WindowSet, sizes: list[int], windows: int):
-    """{batch size: samples/s} of gather + predict over ``windows`` windows."""
+    """{batch size: (samples/s, samples per CPU second)} of gather + predict over
+    ``windows`` windows."""
     model.eval()
     rates = {}
     for size in sizes:
         for rep in range(2):  # the first pass warms oneDNN up for this shape
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for start in range(0, windows, size):
                 b = collate_windows(ws, np.arange(start, min(start + size, windows)))
                 model.predict(b)  # type: ignore[attr-defined]
             if rep:
-                rates[size] = windows / (time.perf_counter() - t0)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                rates[size] = (windows / wall, windows / cpu)
     return rates
 
 
@@ -242,8 +248,8 @@ def main() -> None:
         f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"
     )
-    header = f"{'model':<10} {'nb':>4} {'train/s':>8} {'load %':>7} {'loop/s':>8} {'load %':>7}"
-    print(header + f" {'eval/s':>8} {'at batch':>8}")
+    header = f"{'model':<10} {'nb':>5} {'train/s':>8} {'load %':>7} {'loop/s':>8} {'cpu/s':>8}"
+    print(header + f" {'load %':>7} {'eval/s':>8} {'cpu/s':>8} {'at batch':>8}")
     n_windows = (args.warmup + args.steps + 1) * args.batch_size
     for mean_nb in args.neighbours:
         ws = highway_windows(max(n_windows, args.eval_windows), mean_nb)
@@ -256,12 +262,12 @@ def main() -> None:
             else:
                 tr, tr_load = train_trainer(model, ws, args.batch_size, args.warmup, args.steps)
             model = make_model(name, overrides)
-            lp, lp_load = train_loop(model, ws, args.batch_size, args.warmup, args.steps)
+            lp, lp_cpu, lp_load = train_loop(model, ws, args.batch_size, args.warmup, args.steps)
             rates = evaluate_rate(model, ws, args.eval_batch_sizes, args.eval_windows)
-            best = max(rates, key=rates.__getitem__)
+            best = max(rates, key=lambda size: rates[size][0])
             print(
-                f"{name:<10} {nb:4.2f} {tr:8.0f} {100 * tr_load:7.1f} {lp:8.0f} "
-                f"{100 * lp_load:7.1f} {rates[best]:8.0f} {best:8d}",
+                f"{name:<10} {nb:5.2f} {tr:8.0f} {100 * tr_load:7.1f} {lp:8.0f} {lp_cpu:8.0f} "
+                f"{100 * lp_load:7.1f} {rates[best][0]:8.0f} {rates[best][1]:8.0f} {best:8d}",
                 flush=True,
             )
     print(f"load average after: {os.getloadavg()[0]:.2f}")

@@ -153,3 +153,18 @@ def test_mse_weight_adds_the_means_squared_error() -> None:
     sq = (out.mean - batch.fut).square().sum(-1)[batch.fut_valid].mean()
     torch.testing.assert_close(losses["mse"], sq)
     torch.testing.assert_close(losses["loss"], losses["nll"] + 0.5 * sq)
+
+
+def test_bf16_precision_keeps_float32_outputs_close_to_fp32() -> None:
+    torch.manual_seed(0)
+    batch = random_batch(5, [3, 2])
+    fp32 = build_model("cs-lstm", {"use_maneuvers": True}, CTX)
+    bf16 = build_model("cs-lstm", {"use_maneuvers": True, "precision": "bf16"}, CTX)
+    bf16.load_state_dict(fp32.state_dict())
+    a, b = fp32.predict(batch), bf16.predict(batch)  # type: ignore[attr-defined]
+    assert b.gaussian is not None and b.gaussian.dtype == torch.float32
+    torch.testing.assert_close(b.gaussian, a.gaussian, rtol=0.05, atol=0.05)
+    bf16.train()
+    out = bf16(batch)
+    bf16.loss(batch, out)["loss"].backward()
+    assert all(p.grad is None or p.grad.dtype == torch.float32 for p in bf16.parameters())
