@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import torch
-
 from cftraj.data.batch import SceneBatch
 from cftraj.models.base import Prediction, Predictor, register_predictor
 
@@ -17,11 +15,7 @@ class ConstantVelocity(Predictor):
     """
 
     def predict(self, batch: SceneBatch) -> Prediction:
-        last = batch.hist[:, -1]
-        if batch.hist.shape[1] >= 2:
-            both = batch.hist_valid[:, -1] & batch.hist_valid[:, -2]
-            step = torch.where(both[:, None], last - batch.hist[:, -2], torch.zeros_like(last))
-        else:
-            step = torch.zeros_like(last)
-        k = torch.arange(1, batch.fut.shape[1] + 1, dtype=last.dtype, device=last.device)
-        return Prediction(mean=last[:, None, :] + k[None, :, None] * step[:, None, :])
+        from cftraj.models.social import cv_offsets
+
+        offsets = cv_offsets(batch, batch.fut.shape[1])
+        return Prediction(mean=batch.hist[:, -1][:, None, :] + offsets)

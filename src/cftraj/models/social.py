@@ -106,8 +106,11 @@ class SocialLSTM(LearnedPredictor):
 def cv_offsets(batch: SceneBatch, n_fut: int) -> Tensor:
     """``(N, F, 2)`` constant-velocity offsets from the last observed position, metres
     (zero for an agent whose previous point is missing)."""
+    last = batch.hist[:, -1]
+    if batch.hist.shape[1] < 2:
+        return torch.zeros(batch.num_rows, n_fut, 2, dtype=last.dtype, device=last.device)
     both = batch.hist_valid[:, -1] & batch.hist_valid[:, -2]
-    step = torch.where(both[:, None], batch.hist[:, -1] - batch.hist[:, -2], 0.0)
+    step = torch.where(both[:, None], last - batch.hist[:, -2], 0.0)
     k = torch.arange(1, n_fut + 1, dtype=step.dtype, device=step.device)
     return k[None, :, None] * step[:, None, :]
 
