@@ -152,9 +152,12 @@ def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, s
 
         def on_train_batch_end(self, trainer, module, out, b, batch_idx):  # type: ignore[no-untyped-def]
             marks["t1"], marks["load1"] = time.perf_counter(), data.seconds
+            marks["n"] = batch_idx + 1 - warmup
 
     trainer = pl.Trainer(
-        max_steps=warmup + steps,
+        # Batches, not optimizer steps: a GAN steps two optimizers per batch.
+        max_epochs=1,
+        limit_train_batches=warmup + steps,
         accelerator="cpu",
         logger=False,
         enable_checkpointing=False,
@@ -169,10 +172,10 @@ def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, s
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         trainer.fit(LitModel(model, lr=1e-3), train_dataloaders=loader)
-    # The first measured step's gather happened before its batch-start hook.
+    # The first measured batch was gathered before its batch-start hook.
     seconds = marks["t1"] - marks["t0"]
     load = marks["load1"] - marks["load0"]
-    return (steps - 1) * batch / seconds, load / seconds
+    return marks["n"] * batch / seconds, load / seconds
 
 
 def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
