@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -40,10 +41,27 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
         tmp.write_text(json.dumps(data, indent=2) + "\n")
 
 
-def check_writable(path: str | Path) -> None:
-    """Fail before the work, not after it, when ``path`` cannot be created."""
+def _existing_parent(path: str | Path) -> Path:
     probe = Path(path).absolute().parent
     while not probe.exists():
         probe = probe.parent
+    return probe
+
+
+def check_writable(path: str | Path, need_bytes: int = 0, what: str = "the output") -> None:
+    """Fail before the work, not after it, when ``path`` cannot be created or its disk
+    lacks ``need_bytes`` free bytes (an estimate of what the work will write)."""
+    probe = _existing_parent(path)
     if not os.access(probe, os.W_OK):
         raise CftrajError(f"{path}: output folder {probe} is not writable")
+    if need_bytes > 0:
+        free = shutil.disk_usage(probe).free
+        if free < need_bytes:
+            raise CftrajError(
+                f"{path}: {what} needs about {_mb(need_bytes)} but only {_mb(free)} "
+                f"are free on {probe}; free some space or choose another --out"
+            )
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:,.0f} MB" if n >= 1e6 else f"{n / 1e3:,.0f} kB"

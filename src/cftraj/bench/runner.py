@@ -134,10 +134,14 @@ class Benchmark:
 
     # -- run --------------------------------------------------------------------------
     def run(self, progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-        check_writable(self.out / "results.json")
+        from cftraj.train.run import RUN_DIR_BYTES
+
+        plan = self.units()
+        todo = [u for u in plan if not self.unit_path(u[0], u[1], u[3]).is_file()]
+        need = RUN_DIR_BYTES * sum(u[0].model != "cv" for u in todo)
+        check_writable(self.out / "results.json", need, f"{len(todo)} pending units")
         self.out.mkdir(parents=True, exist_ok=True)
         entries: list[dict[str, Any]] = []
-        plan = self.units()
         for i, (v, train_split, eval_splits, seed) in enumerate(plan):
             path = self.unit_path(v, train_split, seed)
             if path.is_file():

@@ -60,13 +60,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cftraj.bench.report import summary_lines
     from cftraj.bench.runner import ABLATIONS, Benchmark, Budget, with_averages, write_report
+    from cftraj.commands.simulate import BYTES_PER_CLIP
     from cftraj.io import check_writable
     from cftraj.models.learned import available_models
     from cftraj.sim.generate import generate_dataset, pending_runs
     from cftraj.viz.progress import progress_bar
 
     size = FAST if args.fast else FULL
-    check_writable(args.out / "results.json")
+    check_writable(args.out / "results.json", size.clips * BYTES_PER_CLIP, "the demo's data")
     t0 = time.perf_counter()
     data = args.out / "data"
     print(f"[1/3] simulating about {size.clips} clips with SUMO into {data}")

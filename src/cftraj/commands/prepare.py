@@ -107,13 +107,29 @@ def _progress_factory() -> Callable[[str, int], object]:
     return factory
 
 
+#: Disk estimate of the prepared windows per byte of raw NGSIM input (the windows hold
+#: float32 positions of 8 s windows; a conservative upper bound).
+PREPARED_PER_INPUT_BYTE = 1.5
+
+
+def _input_bytes(paths: list[Path]) -> int:
+    """Total size of the input files (folders counted recursively; missing paths 0, the
+    pipeline names them)."""
+    total = 0
+    for p in paths:
+        files = p.rglob("*") if p.is_dir() else [p]
+        total += sum(f.stat().st_size for f in files if f.is_file())
+    return total
+
+
 def run(args: argparse.Namespace) -> int:
     from cftraj.data.ngsim.pipeline import prepare_ngsim
     from cftraj.io import check_writable
 
     if args.dataset != "ngsim":  # pragma: no cover - argparse restricts the choice
         raise CftrajError(f"unknown dataset {args.dataset!r}")
-    check_writable(args.out / "report.json")
+    need = int(PREPARED_PER_INPUT_BYTE * _input_bytes(args.input))
+    check_writable(args.out / "report.json", need, "the prepared windows")
     report = prepare_ngsim(
         args.input,
         args.out,

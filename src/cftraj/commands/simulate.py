@@ -46,6 +46,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: Disk estimate per clip (tracks parquet + run JSON), measured on the default dataset
+#: (84 MB for 3,300 clips) with a margin of about 1.5x.
+BYTES_PER_CLIP = 40_000
+
+
 def run(args: argparse.Namespace) -> int:
     from cftraj.io import check_writable
     from cftraj.sim.generate import (
@@ -62,9 +67,10 @@ def run(args: argparse.Namespace) -> int:
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
         raise CftrajError("--workers must be at least 1")
-    check_writable(args.out / "manifest.json")
     # The plan is cheap: count the pending runs first so the bar knows its total.
     todo = pending_runs(args.out, args.clips, scenarios, args.seed, shard)
+    need = BYTES_PER_CLIP * sum(p.n_clips for p in todo)
+    check_writable(args.out / "manifest.json", need, f"simulating {len(todo)} runs")
     with progress_bar(f"simulating {len(todo)} runs", total=len(todo)) as advance:
         result = generate_dataset(
             args.out,

@@ -44,6 +44,10 @@ class DatasetInfo:
         train_split: if set, one model trained on this split serves every evaluation
             split (e.g. all synthetic scenarios); otherwise each split trains its own
             (ETH/UCY leave-one-out).
+        pos_scale: metres per network unit: learned models divide their inputs by it
+            and multiply their outputs by it, so that vehicles (tens of metres per
+            history) and pedestrians (a few metres) both reach the network at the order
+            of one.  Losses and metrics stay in metres.
     """
 
     name: str
@@ -54,6 +58,7 @@ class DatasetInfo:
     load: Callable[[Path, str, str], WindowSet]
     grid: dict = field(default_factory=dict)
     train_split: str | None = None
+    pos_scale: float = 1.0
 
 
 def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
@@ -86,6 +91,7 @@ DATASETS: dict[str, DatasetInfo] = {
         grid={"kind": "metric", "n_lon": 13, "n_lat": 7, "cell_size": 4.0},
         # One model learns all four scenarios and is evaluated on each.
         train_split="all",
+        pos_scale=10.0,
     ),
     "ethucy": DatasetInfo(
         name="ethucy",
@@ -107,6 +113,7 @@ DATASETS: dict[str, DatasetInfo] = {
         load=_ngsim_load,
         # The CS-LSTM 13 x 3 lane grid; cells come from the prepared windows.
         grid={"kind": "lane"},
+        pos_scale=10.0,
     ),
 }
 

@@ -39,6 +39,9 @@ class ModelContext:
         dt: seconds per step.
         dataset: dataset registry name.
         grid: keyword arguments of :class:`cftraj.models.components.grid.GridSpec`.
+        pos_scale: metres per network unit for this data (the dataset's
+            ``pos_scale``; 1.0 in models saved before it existed, which is what they
+            were trained with).
     """
 
     n_hist: int
@@ -46,6 +49,7 @@ class ModelContext:
     dt: float
     dataset: str = ""
     grid: dict[str, Any] = field(default_factory=dict)
+    pos_scale: float = 1.0
 
 
 @dataclass

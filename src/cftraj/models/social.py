@@ -24,10 +24,9 @@ from cftraj.models.components import (
     GridSpec,
     HistoryEncoder,
     LSTMDecoder,
+    RowFrame,
     build_pooling,
-    gaussian_to_absolute,
     grid_pairs,
-    relative_history,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput, register_model
 
@@ -48,6 +47,12 @@ class SocialLSTMConfig:
             The target then starts at the right scale (vehicles cover 150 m in 5 s), so
             short CPU trainings learn the interaction-driven deviations instead of
             spending epochs on the drift; ``false`` gives the plain parameterisation.
+        frame: ``heading`` reads histories and writes predictions in each row's
+            heading-aligned frame (rotation-invariant: a left turn is one pattern in
+            every direction); ``scene`` keeps the scene's axes (models saved before
+            this option existed).
+        pos_scale: metres per network unit; ``None`` takes the dataset's
+            (``ModelContext.pos_scale``).
     """
 
     embed_dim: int = 32
@@ -57,6 +62,8 @@ class SocialLSTMConfig:
     pooling: Literal["social-conv", "social", "none"] = "social-conv"
     grid: dict[str, Any] | None = None
     residual: bool = True
+    frame: Literal["scene", "heading"] = "scene"
+    pos_scale: float | None = None
 
 
 class SocialLSTM(LearnedPredictor):
@@ -74,10 +81,30 @@ class SocialLSTM(LearnedPredictor):
         self.context_dim = config.dyn_dim + self.pool.out_dim
         self.decoder = LSTMDecoder(self.context_dim, config.decoder_dim, context.n_fut)
 
+    @property
+    def pos_scale(self) -> float:
+        scale = self.config.pos_scale
+        return self.context.pos_scale if scale is None else float(scale)
+
+    def row_frame(self, batch: SceneBatch) -> RowFrame:
+        """The local frame the networks read and write in (see ``frame``, ``pos_scale``)."""
+        return RowFrame.of(batch, rotate=self.config.frame == "heading", scale=self.pos_scale)
+
+    def to_scene(self, batch: SceneBatch, rel: Tensor, frame: RowFrame | None = None) -> Tensor:
+        """Decoder Gaussians ``(N, ..., F, 5)`` in the local frame → absolute scene
+        metres, with the constant-velocity offsets added if ``residual``."""
+        frame = self.row_frame(batch) if frame is None else frame
+        if self.config.residual:
+            n_fut = rel.shape[-2]
+            cv = frame.vectors_to_local(cv_offsets(batch, n_fut))
+            cv = cv.reshape(cv.shape[0], *([1] * (rel.ndim - 3)), n_fut, 2)
+            rel = torch.cat([rel[..., :2] + cv, rel[..., 2:]], dim=-1)
+        return frame.gaussian_to_scene(rel)
+
     def encode(self, batch: SceneBatch) -> tuple[Tensor, Tensor, Tensor]:
         """Per-row encoding ``(N, hidden)``, pooled social features ``(N, pool_dim)`` and the
         decoder context ``(N, context_dim)``."""
-        hidden = self.encoder(relative_history(batch))
+        hidden = self.encoder(self.row_frame(batch).history(batch))
         pairs = grid_pairs(batch, self.grid)
         social = self.pool(hidden, batch, pairs)
         context = _cat(self.dyn(hidden), social)
@@ -85,10 +112,7 @@ class SocialLSTM(LearnedPredictor):
 
     def decode(self, batch: SceneBatch, context: Tensor) -> ModelOutput:
         """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context."""
-        rel = self.decoder(context, batch.fut.shape[1])
-        if self.config.residual:
-            rel = torch.cat([rel[..., :2] + cv_offsets(batch, rel.shape[1]), rel[..., 2:]], -1)
-        gaussian = gaussian_to_absolute(rel, batch)
+        gaussian = self.to_scene(batch, self.decoder(context, batch.fut.shape[1]))
         return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
 
     def forward(self, batch: SceneBatch) -> ModelOutput:

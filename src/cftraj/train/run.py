@@ -130,13 +130,21 @@ def fingerprint(*sets: WindowSet) -> str:
     return h.hexdigest()
 
 
-def context_for(info_name: str, ws: WindowSet, grid: dict[str, Any]) -> ModelContext:
+#: Disk estimate of one run folder (best and last checkpoints with optimizer state,
+#: exported weights, logs) for the packaged model sizes, with a margin.
+RUN_DIR_BYTES = 50_000_000
+
+
+def context_for(
+    info_name: str, ws: WindowSet, grid: dict[str, Any], pos_scale: float = 1.0
+) -> ModelContext:
     return ModelContext(
         n_hist=ws.spec.n_hist,
         n_fut=ws.spec.n_fut,
         dt=ws.spec.dt,
         dataset=info_name,
         grid=dict(grid),
+        pos_scale=pos_scale,
     )
 
 
@@ -174,7 +182,7 @@ def train(
         raise CftrajError(
             f"unknown split {split!r} for {dataset}; choose from {', '.join(allowed)}"
         )
-    check_writable(out / "config.yaml")
+    check_writable(out / "config.yaml", RUN_DIR_BYTES, "a training run")
     cfg = effective_config(model_name, config_file, overrides)
     run_cfg = {
         "model": model_name,
@@ -204,7 +212,7 @@ def train(
     train_ws, val_ws = dm.windows("train"), dm.windows("val")
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
         raise CftrajError(f"{dataset}/{split}: no training or validation windows in {data_dir}")
-    context = context_for(dataset, train_ws, info.grid)
+    context = context_for(dataset, train_ws, info.grid, info.pos_scale)
     model = build_model(model_name, cfg["model"], context)
     _attach_teacher(model, teacher)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -10,6 +11,7 @@ from cftraj.data.batch import collate_windows
 from cftraj.data.scene import scene_from_table
 from cftraj.data.windows import WindowSpec, make_windows
 from cftraj.models.components import (
+    RowFrame,
     gaussian_to_absolute,
     last_heading,
     relative_history,
@@ -87,3 +89,42 @@ def test_last_heading() -> None:
     s = 2**-0.5
     expected = torch.tensor([[0, 1], [1, 0], [1, 0], [s, s]], dtype=torch.float32)
     torch.testing.assert_close(heading, expected)
+
+
+def test_row_frame_history_is_rotated_and_scaled() -> None:
+    # Agent 1 moves +x, agent 2 moves +y: in their heading frames both move +x.
+    batch = _late_agent_batch()
+    frame = RowFrame.of(batch, rotate=True, scale=2.0)
+    local = frame.history(batch)
+    torch.testing.assert_close(local[0, :, 0], torch.tensor([-1.5, -1.0, -0.5, 0.0]))
+    torch.testing.assert_close(local[1, 2:, :2], torch.tensor([[-0.5, 0.0], [0.0, 0.0]]))
+    torch.testing.assert_close(local[..., 2], relative_history(batch)[..., 2])
+    back = frame.points_to_scene(local[..., :2])
+    valid = batch.hist_valid
+    torch.testing.assert_close(back[valid], batch.hist[valid])
+
+
+def test_row_frame_gaussian_matches_numpy_covariance() -> None:
+    batch = _late_agent_batch()
+    frame = RowFrame.of(batch, rotate=True, scale=3.0)
+    g = torch.Generator().manual_seed(2)
+    raw = torch.rand(2, 4, 5, generator=g)
+    raw[..., 4] = raw[..., 4] * 1.8 - 0.9
+    out = frame.gaussian_to_scene(raw).double().numpy()
+    for n in range(2):
+        angle = np.arctan2(frame.sin[n].item(), frame.cos[n].item())
+        r = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        for t in range(4):
+            mx, my, sx, sy, rho = raw[n, t].double().numpy()
+            cov = 9.0 * np.array([[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]])
+            want_cov = r @ cov @ r.T
+            want_mu = r @ (3.0 * np.array([mx, my])) + batch.hist[n, -1].double().numpy()
+            osx, osy, orho = out[n, t, 2:]
+            got_cov = np.array([[osx * osx, orho * osx * osy], [orho * osx * osy, osy * osy]])
+            np.testing.assert_allclose(out[n, t, :2], want_mu, rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(got_cov, want_cov, rtol=1e-4, atol=1e-5)
+
+
+def test_row_frame_rejects_bad_scale() -> None:
+    with pytest.raises(ValueError, match="scale"):
+        RowFrame.of(_late_agent_batch(), scale=0.0)

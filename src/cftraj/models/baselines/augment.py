@@ -22,7 +22,7 @@ import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
-from cftraj.models.components import RHO_SCALE
+from cftraj.models.components import rotate_gaussian, rotate_points
 from cftraj.models.learned import ModelOutput
 
 __all__ = [
@@ -44,43 +44,6 @@ def random_angles(batch: SceneBatch, generator: torch.Generator | None = None) -
 def _row_cos_sin(batch: SceneBatch, angles: Tensor) -> tuple[Tensor, Tensor]:
     a = angles[batch.window]
     return torch.cos(a), torch.sin(a)
-
-
-def rotate_points(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
-    """Rotate ``(N, ..., 2)`` vectors counter-clockwise about the origin.
-
-    Args:
-        x: ``(N, ..., 2)`` metres (or m/s).
-        cos, sin: ``(N,)`` of each row's angle.
-    """
-    shape = (x.shape[0],) + (1,) * (x.ndim - 2)
-    c, s = cos.reshape(shape).to(x.dtype), sin.reshape(shape).to(x.dtype)
-    px, py = x[..., 0], x[..., 1]
-    return torch.stack([c * px - s * py, s * px + c * py], dim=-1)
-
-
-def rotate_gaussian(params: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
-    """Rotate bivariate Gaussians: means ``R mu`` and covariances ``R Sigma R^T``.
-
-    Args:
-        params: ``(N, ..., 5)`` = ``(mu_x, mu_y, sigma_x, sigma_y, rho)``, metres.
-        cos, sin: ``(N,)`` of each row's angle.
-
-    Returns:
-        Same shape; ``|rho|`` is kept below :data:`RHO_SCALE` against rounding.
-    """
-    shape = (params.shape[0],) + (1,) * (params.ndim - 2)
-    c, s = cos.reshape(shape).to(params.dtype), sin.reshape(shape).to(params.dtype)
-    mu = rotate_points(params[..., :2], cos, sin)
-    sx, sy, rho = params[..., 2], params[..., 3], params[..., 4]
-    vxx, vyy, vxy = sx.square(), sy.square(), rho * sx * sy
-    nxx = c * c * vxx - 2 * c * s * vxy + s * s * vyy
-    nyy = s * s * vxx + 2 * c * s * vxy + c * c * vyy
-    nxy = c * s * (vxx - vyy) + (c * c - s * s) * vxy
-    # The eigenvalues are unchanged, so the new variances stay >= min(sx, sy)^2 > 0.
-    nsx, nsy = nxx.clamp_min(0).sqrt(), nyy.clamp_min(0).sqrt()
-    nrho = (nxy / (nsx * nsy)).clamp(-RHO_SCALE, RHO_SCALE)
-    return torch.cat([mu, torch.stack([nsx, nsy, nrho], dim=-1)], dim=-1)
 
 
 def rotate_batch(batch: SceneBatch, angles: Tensor) -> SceneBatch:

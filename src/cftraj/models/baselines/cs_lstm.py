@@ -41,9 +41,9 @@ from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
 from cftraj.models.baselines.conv_pooling import occupied_variant
 from cftraj.models.baselines.objectives import masked_mean_sq_error
-from cftraj.models.components import gaussian_to_absolute, last_heading
+from cftraj.models.components import last_heading
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
-from cftraj.models.social import SocialLSTM, SocialLSTMConfig, cv_offsets
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig
 
 __all__ = [
     "LAT_CLASSES",
@@ -253,9 +253,7 @@ class CSLSTM(SocialLSTM):
             aux["decoded"] = decoded
         else:
             rel = self._decode(decoder_in, n_fut)
-        if self.config.residual:
-            rel = torch.cat([rel[..., :2] + cv_offsets(batch, n_fut), rel[..., 2:]], dim=-1)
-        gaussian = gaussian_to_absolute(rel, batch)
+        gaussian = self.to_scene(batch, rel)
         return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
 
     def _train_rows(self, batch: SceneBatch) -> Tensor | None:

@@ -41,10 +41,11 @@ from cftraj.models.components import (
     HistoryEncoder,
     NoPooling,
     Pooling,
+    RowFrame,
     last_position,
-    to_absolute,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput, register_model
+from cftraj.models.social import cv_offsets
 
 __all__ = [
     "PoolNetPooling",
@@ -85,6 +86,11 @@ class SGANConfig:
             smoothing).
         augment_rotation: rotate each training window by a random angle.
         eval_seed: seed of the evaluation noise.
+        residual: generated tracks are offsets from the constant-velocity extrapolation
+            (as the encoder-decoder family's ``residual``); ``false`` is the original.
+        frame: ``heading`` reads and writes displacements in each row's heading frame;
+            ``scene`` keeps the scene's axes (the original).
+        pos_scale: metres per network unit; ``None`` takes the dataset's.
     """
 
     embed_dim: int = 16
@@ -108,6 +114,9 @@ class SGANConfig:
     real_label: float = 0.9
     augment_rotation: bool = False
     eval_seed: int = 0
+    residual: bool = False
+    frame: Literal["scene", "heading"] = "scene"
+    pos_scale: float | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.noise_dim < self.decoder_dim:
@@ -290,10 +299,17 @@ class SGAN(LearnedPredictor):
     def generator_parameters(self) -> Iterator[nn.Parameter]:
         return (p for n, p in self.named_parameters() if not n.startswith("discriminator."))
 
+    def row_frame(self, batch: SceneBatch) -> RowFrame:
+        """The local frame the generator reads and writes in (``frame``, ``pos_scale``)."""
+        scale = self.context.pos_scale if self.config.pos_scale is None else self.config.pos_scale
+        return RowFrame.of(batch, rotate=self.config.frame == "heading", scale=scale)
+
     def encode(self, batch: SceneBatch) -> tuple[Tensor, Tensor]:
         """Decoder context ``(N, decoder_dim - noise_dim)`` and the last observed
         displacements ``(N, 2)``."""
         steps = step_displacements(batch.hist, batch.hist_valid)
+        local = self.row_frame(batch).vectors_to_local(steps[..., :2])
+        steps = torch.cat([local, steps[..., 2:]], dim=-1)
         hidden = self.encoder(steps)
         pooled = self.pool(hidden, batch, None)  # type: ignore[arg-type]
         feat = hidden if pooled.shape[-1] == 0 else torch.cat([hidden, pooled], dim=-1)
@@ -327,7 +343,10 @@ class SGAN(LearnedPredictor):
             out.append(pos)
             x = self.dec_embed(step)
         rel = torch.stack(out, dim=1).view(n, k, n_fut, 2)
-        return to_absolute(rel, batch)
+        frame = self.row_frame(batch)
+        if self.config.residual:
+            rel = rel + frame.vectors_to_local(cv_offsets(batch, n_fut))[:, None]
+        return frame.points_to_scene(rel)
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         if self.training:

@@ -39,11 +39,10 @@ from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import (
     HistoryEncoder,
     LSTMDecoder,
-    gaussian_to_absolute,
     last_position,
 )
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
-from cftraj.models.social import SocialLSTM, SocialLSTMConfig, cv_offsets
+from cftraj.models.social import SocialLSTM, SocialLSTMConfig
 
 __all__ = ["VAE", "VAEConfig"]
 
@@ -119,7 +118,7 @@ class VAE(SocialLSTM):
     def posterior_of(self, batch: SceneBatch, context: Tensor) -> tuple[Tensor, Tensor]:
         """Mean and variance ``(N, z_dim)`` of ``q(z | context, future)`` (training only)."""
         valid = batch.fut_valid
-        rel = batch.fut - last_position(batch)[:, None, :]
+        rel = self.row_frame(batch).vectors_to_local(batch.fut - last_position(batch)[:, None, :])
         rel = torch.where(valid[..., None], rel, 0.0)
         feat = self.future_encoder(torch.cat([rel, valid[..., None].to(rel.dtype)], dim=-1))
         return _gaussian(self.posterior(torch.cat([context, feat], dim=-1)))
@@ -130,11 +129,7 @@ class VAE(SocialLSTM):
         n, s = z.shape[:2]
         inputs = torch.cat([context[:, None].expand(-1, s, -1), z], dim=-1).reshape(n * s, -1)
         n_fut = batch.fut.shape[1]
-        rel = self.decoder(inputs, n_fut).view(n, s, n_fut, 5)
-        if self.config.residual:
-            offset = cv_offsets(batch, n_fut)[:, None]
-            rel = torch.cat([rel[..., :2] + offset, rel[..., 2:]], dim=-1)
-        return gaussian_to_absolute(rel, batch)
+        return self.to_scene(batch, self.decoder(inputs, n_fut).view(n, s, n_fut, 5))
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         if self.training and self.config.augment_rotation:

@@ -11,10 +11,13 @@ from cftraj.models.components.decoder import (
 from cftraj.models.components.encoder import HistoryEncoder
 from cftraj.models.components.frames import (
     HEADING_MIN_STEP,
+    RowFrame,
     gaussian_to_absolute,
     last_heading,
     last_position,
     relative_history,
+    rotate_gaussian,
+    rotate_points,
     to_absolute,
 )
 from cftraj.models.components.grid import (
@@ -40,6 +43,7 @@ __all__ = [
     "LANE_GRID_CELL_KEY",
     "LANE_GRID_SHAPE",
     "RHO_SCALE",
+    "RowFrame",
     "SIGMA_FLOOR",
     "GaussianHead",
     "GridKind",
@@ -59,6 +63,8 @@ __all__ = [
     "last_heading",
     "last_position",
     "relative_history",
+    "rotate_gaussian",
+    "rotate_points",
     "social_tensor",
     "to_absolute",
 ]

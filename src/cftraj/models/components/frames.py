@@ -8,17 +8,23 @@ the network sees the scene's own axes (metres).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
+from cftraj.models.components.decoder import RHO_SCALE
 
 __all__ = [
     "HEADING_MIN_STEP",
+    "RowFrame",
     "gaussian_to_absolute",
     "last_heading",
     "last_position",
     "relative_history",
+    "rotate_gaussian",
+    "rotate_points",
     "to_absolute",
 ]
 
@@ -101,3 +107,105 @@ def last_heading(batch: SceneBatch, min_step: float = HEADING_MIN_STEP) -> Tenso
     norm = step.norm(dim=-1, keepdim=True)
     moved = batch.hist_valid[:, -2:].all(dim=1, keepdim=True) & (norm >= min_step)
     return torch.where(moved, step / norm.clamp_min(min_step), plus_x)
+
+
+def rotate_points(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
+    """Rotate ``(N, ..., 2)`` vectors counter-clockwise about the origin.
+
+    Args:
+        x: ``(N, ..., 2)`` metres (or m/s).
+        cos, sin: ``(N,)`` of each row's angle.
+    """
+    shape = (x.shape[0],) + (1,) * (x.ndim - 2)
+    c, s = cos.reshape(shape).to(x.dtype), sin.reshape(shape).to(x.dtype)
+    px, py = x[..., 0], x[..., 1]
+    return torch.stack([c * px - s * py, s * px + c * py], dim=-1)
+
+
+def rotate_gaussian(params: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
+    """Rotate bivariate Gaussians: means ``R mu`` and covariances ``R Sigma R^T``.
+
+    Args:
+        params: ``(N, ..., 5)`` = ``(mu_x, mu_y, sigma_x, sigma_y, rho)``, metres.
+        cos, sin: ``(N,)`` of each row's angle.
+
+    Returns:
+        Same shape; ``|rho|`` is kept below :data:`RHO_SCALE` against rounding.
+    """
+    shape = (params.shape[0],) + (1,) * (params.ndim - 2)
+    c, s = cos.reshape(shape).to(params.dtype), sin.reshape(shape).to(params.dtype)
+    mu = rotate_points(params[..., :2], cos, sin)
+    sx, sy, rho = params[..., 2], params[..., 3], params[..., 4]
+    vxx, vyy, vxy = sx.square(), sy.square(), rho * sx * sy
+    nxx = c * c * vxx - 2 * c * s * vxy + s * s * vyy
+    nyy = s * s * vxx + 2 * c * s * vxy + c * c * vyy
+    nxy = c * s * (vxx - vyy) + (c * c - s * s) * vxy
+    # The eigenvalues are unchanged, so the new variances stay >= min(sx, sy)^2 > 0.
+    nsx, nsy = nxx.clamp_min(0).sqrt(), nyy.clamp_min(0).sqrt()
+    nrho = (nxy / (nsx * nsy)).clamp(-RHO_SCALE, RHO_SCALE)
+    return torch.cat([mu, torch.stack([nsx, nsy, nrho], dim=-1)], dim=-1)
+
+
+@dataclass
+class RowFrame:
+    """Each row's local frame: origin at its last observed position, optionally rotated
+    so that +x is its heading (:func:`last_heading`), lengths in units of ``scale``
+    metres.
+
+    Networks read histories and write predictions in this frame; the conversions back
+    to scene metres are exact (a rotation and a scale), so losses and metrics stay in
+    metres.  Heading frames make "turn left" one pattern whatever the compass direction
+    (intersections, pedestrians); the scale keeps vehicle inputs (up to ~100 m over the
+    history) and pedestrian ones (a few metres) at the order of one.
+
+    Attributes:
+        origin: ``(N, 2)`` last observed positions, metres.
+        cos, sin: ``(N,)`` heading angle of each row (``1, 0`` without rotation).
+        scale: metres per local unit.
+    """
+
+    origin: Tensor
+    cos: Tensor
+    sin: Tensor
+    scale: float = 1.0
+
+    @classmethod
+    def of(cls, batch: SceneBatch, *, rotate: bool = False, scale: float = 1.0) -> RowFrame:
+        if not scale > 0:
+            raise ValueError(f"scale must be positive, got {scale}")
+        if rotate:
+            head = last_heading(batch)
+            cos, sin = head[:, 0], head[:, 1]
+        else:
+            cos = batch.hist.new_ones(batch.num_rows)
+            sin = batch.hist.new_zeros(batch.num_rows)
+        return cls(last_position(batch), cos, sin, float(scale))
+
+    def vectors_to_local(self, v: Tensor) -> Tensor:
+        """Scene displacements ``(N, ..., 2)`` (metres) → local units."""
+        return rotate_points(v, self.cos, -self.sin) / self.scale
+
+    def vectors_to_scene(self, v: Tensor) -> Tensor:
+        """Local displacements ``(N, ..., 2)`` → scene metres (no translation)."""
+        return rotate_points(v * self.scale, self.cos, self.sin)
+
+    def history(self, batch: SceneBatch) -> Tensor:
+        """:func:`relative_history` in this frame: ``(N, H, 3)`` = local ``dx, dy`` and
+        the valid flag."""
+        rel = relative_history(batch)
+        return torch.cat([self.vectors_to_local(rel[..., :2]), rel[..., 2:]], dim=-1)
+
+    def _shift(self, x: Tensor) -> Tensor:
+        n = self.origin.shape[0]
+        return self.origin.to(x.dtype).reshape(n, *([1] * (x.ndim - 2)), 2)
+
+    def points_to_scene(self, x: Tensor) -> Tensor:
+        """Local positions ``(N, ..., 2)`` → absolute scene metres."""
+        return self.vectors_to_scene(x) + self._shift(x)
+
+    def gaussian_to_scene(self, params: Tensor) -> Tensor:
+        """Local bivariate Gaussians ``(N, ..., 5)`` → absolute scene metres (means
+        rotated, scaled and shifted; covariances rotated and scaled)."""
+        scaled = torch.cat([params[..., :4] * self.scale, params[..., 4:]], dim=-1)
+        rotated = rotate_gaussian(scaled, self.cos, self.sin)
+        return torch.cat([rotated[..., :2] + self._shift(rotated), rotated[..., 2:]], dim=-1)

@@ -1,0 +1,74 @@
+"""Up-front output checks: an unwritable folder or a full disk fails before the work."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections import namedtuple
+from pathlib import Path
+
+import pytest
+
+from cftraj.errors import CftrajError
+from cftraj.io import check_writable
+
+Usage = namedtuple("Usage", "total used free")
+
+
+def test_enough_space_passes(tmp_path: Path) -> None:
+    check_writable(tmp_path / "new" / "deeper" / "file.json", need_bytes=1)
+
+
+def test_full_disk_is_refused_with_sizes(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: Usage(10**9, 10**9 - 5_000_000, 5_000_000))
+    with pytest.raises(CftrajError, match=r"needs about 80 MB but only 5 MB are free"):
+        check_writable(tmp_path / "out" / "x.json", 80_000_000, "the data")
+    check_writable(tmp_path / "out" / "x.json", 4_000_000, "the data")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--clips", "8", "--out", "{out}"],
+        ["prepare", "ngsim", "--input", "{inp}", "--out", "{out}"],
+        ["train", "v-lstm", "--dataset", "ethucy", "--data-dir", "{inp}", "--out", "{out}"],
+        ["benchmark", "--dataset", "ethucy", "--data-dir", "{inp}", "--out", "{out}"],
+    ],
+    ids=["simulate", "prepare", "train", "benchmark"],
+)
+def test_long_commands_check_free_space_first(
+    argv: list[str], tmp_path: Path, monkeypatch, capsys
+) -> None:
+    from cftraj.cli import main
+
+    inp = tmp_path / "input.txt"
+    inp.write_text("x" * 1000)
+    out = tmp_path / "out"
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: Usage(10**9, 10**9 - 100, 100))
+    rc = main([a.format(out=out, inp=inp) for a in argv])
+    assert rc == 2
+    assert "are free on" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cftraj", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX permissions")
+def test_unwritable_output_is_refused_before_simulating(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if shutil.os.access(locked, shutil.os.W_OK):  # running as root: permissions ignored
+            pytest.skip("permissions are not enforced for this user")
+        proc = _cli("simulate", "--out", str(locked / "data"), "--clips", "8")
+        assert proc.returncode != 0
+        assert "not writable" in proc.stderr
+        assert not (locked / "data").exists()
+    finally:
+        locked.chmod(0o700)
