@@ -23,6 +23,10 @@ Reported per model and neighbour count:
   clipping, Adam), so the trainer's own overhead is visible;
 * ``eval/s``: prediction samples per second (gather + ``predict``, every row of every
   window predicted, as evaluation needs) at the best of ``--eval-batch-sizes``;
+* ``teacher %``, ``bound %`` (CF-LSTM): shares of the bare loop's time spent in the
+  frozen teacher's batched Q(o) (graphs, GCN encoder, mixture) and in the forward pass
+  of the KL upper bound (its backward is part of the rest).  The teacher is built with
+  its packaged defaults and random weights: its cost does not depend on training;
 * ``cpu/s``: the same per CPU second of this process (``time.process_time``).  On a
   machine shared with other jobs the wall-clock rates swing with their load, while
   with ``--threads 1`` this one approximates the rate of one uncontended core.
@@ -128,9 +132,42 @@ def make_model(name: str, overrides: dict[str, Any]) -> LearnedModel:
     cfg = {**default_config(name).get("model", {}), **overrides}
     if "augment_rotation" in cfg:
         cfg["augment_rotation"] = overrides.get("augment_rotation", False)
-    context = ModelContext(SPEC.n_hist, SPEC.n_fut, SPEC.dt, "highway", {"kind": "lane"})
+    context = ModelContext(
+        SPEC.n_hist, SPEC.n_fut, SPEC.dt, "highway", {"kind": "lane"}, pos_scale=10.0
+    )
     torch.manual_seed(0)
-    return build_model(name, cfg, context)
+    model = build_model(name, cfg, context)
+    if getattr(model, "needs_teacher", False):
+        teacher = build_model("teacher", default_config("teacher").get("model", {}), context)
+        model.attach_teacher(teacher)  # type: ignore[attr-defined]
+    return model
+
+
+class _Stopwatch:
+    """Wraps a callable and accumulates the seconds spent in it."""
+
+    def __init__(self, fn: Any) -> None:
+        self.fn, self.seconds = fn, 0.0
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def timed_parts(model: LearnedModel) -> dict[str, _Stopwatch]:
+    """Stopwatches on CF-LSTM's teacher and bound (none for other models)."""
+    teacher = getattr(model, "_teacher", None)
+    if teacher is None:
+        return {}
+    import cftraj.models.cf_lstm as cf
+
+    watches = {"teacher": _Stopwatch(teacher.mixture), "bound": _Stopwatch(cf.gmm_kl_upper_bound)}
+    teacher.mixture = watches["teacher"]  # type: ignore[method-assign]
+    cf.gmm_kl_upper_bound = watches["bound"]  # type: ignore[assignment]
+    return watches
 
 
 def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
@@ -179,9 +216,10 @@ def train_trainer(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, s
 
 
 def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, steps: int):
-    """(samples/s, samples per CPU second of this process, loader share) of a bare
-    PyTorch training loop."""
+    """(samples/s, samples per CPU second of this process, loader share, {part: share})
+    of a bare PyTorch training loop."""
     model.train()
+    watches = timed_parts(model)
     rng = np.random.default_rng(0)
     if model.adversarial:
         opts = model.configure_adversarial_optimizers(1e-3)  # type: ignore[attr-defined]
@@ -191,6 +229,8 @@ def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, step
     for i in range(warmup + steps):
         if i == warmup:
             t0, c0, load = time.perf_counter(), time.process_time(), 0.0
+            for w in watches.values():
+                w.seconds = 0.0
         ta = time.perf_counter()
         b = collate_windows(ws, rng.choice(ws.num_windows, batch, replace=False))
         load += time.perf_counter() - ta
@@ -203,7 +243,12 @@ def train_loop(model: LearnedModel, ws: WindowSet, batch: int, warmup: int, step
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
         opt.step()
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return steps * batch / seconds, steps * batch / cpu, load / seconds
+    if watches:
+        import cftraj.models.cf_lstm as cf
+
+        cf.gmm_kl_upper_bound = watches["bound"].fn  # type: ignore[assignment]
+    shares = {k: w.seconds / seconds for k, w in watches.items()}
+    return steps * batch / seconds, steps * batch / cpu, load / seconds, shares
 
 
 @torch.no_grad()
@@ -226,7 +271,9 @@ def evaluate_rate(model: LearnedModel, ws: WindowSet, sizes: list[int], windows:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--models", nargs="+", default=["cs-lstm", "v-lstm", "s-lstm", "s-gan", "vae"])
+    ap.add_argument(
+        "--models", nargs="+", default=["cs-lstm", "cf-lstm", "v-lstm", "s-lstm", "s-gan", "vae"]
+    )
     ap.add_argument("--neighbours", nargs="+", type=float, default=[1.0, 5.0])
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--warmup", type=int, default=5)
@@ -265,12 +312,15 @@ def main() -> None:
             else:
                 tr, tr_load = train_trainer(model, ws, args.batch_size, args.warmup, args.steps)
             model = make_model(name, overrides)
-            lp, lp_cpu, lp_load = train_loop(model, ws, args.batch_size, args.warmup, args.steps)
+            lp, lp_cpu, lp_load, shares = train_loop(
+                model, ws, args.batch_size, args.warmup, args.steps
+            )
             rates = evaluate_rate(model, ws, args.eval_batch_sizes, args.eval_windows)
             best = max(rates, key=lambda size: rates[size][0])
             print(
                 f"{name:<10} {nb:5.2f} {tr:8.0f} {100 * tr_load:7.1f} {lp:8.0f} {lp_cpu:8.0f} "
-                f"{100 * lp_load:7.1f} {rates[best][0]:8.0f} {rates[best][1]:8.0f} {best:8d}",
+                f"{100 * lp_load:7.1f} {rates[best][0]:8.0f} {rates[best][1]:8.0f} {best:8d}"
+                + "".join(f" {k} {100 * v:.1f}%" for k, v in shares.items()),
                 flush=True,
             )
     print(f"load average after: {os.getloadavg()[0]:.2f}")

@@ -81,7 +81,9 @@ def teacher_dir(tmp_path: Path) -> Path:
 
 def overrides(**model: object) -> dict:
     # A small network keeps the suite fast; the mechanism does not depend on the width.
-    small = {"hidden_dim": 32, "decoder_dim": 32, "cpm_hidden": 32}
+    # The fake teacher's patterns depend on the scene-frame displacement, which a
+    # heading-frame student cannot see by design, so these students keep the scene frame.
+    small = {"hidden_dim": 32, "decoder_dim": 32, "cpm_hidden": 32, "frame": "scene"}
     return {
         "model": {"latent_dim": D, **small, **model},
         "train": {"max_epochs": 3, "batch_size": 8},

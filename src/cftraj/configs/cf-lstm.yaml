@@ -9,6 +9,9 @@ model:
   l1_weight: 0.01
   combine: sum
   kl_iters: 10
+  # Heading-aligned frames make the network rotation-invariant (rotation
+  # augmentation would change nothing).
+  frame: heading
 train:
   lr: 0.003
   batch_size: 32

@@ -10,7 +10,10 @@ model:
   pooling: social-conv
   use_maneuvers: false
   train_rows: all
-  augment_rotation: true
+  augment_rotation: false
+  # Heading-aligned frames make the network rotation-invariant (rotation
+  # augmentation would change nothing).
+  frame: heading
 train:
   lr: 0.003
   batch_size: 32

@@ -13,7 +13,11 @@ model:
   eval_samples: 20
   d_steps: 2
   g_steps: 1
-  augment_rotation: true
+  augment_rotation: true  # pool-net reads scene-frame offsets
+  # Displacements in each agent's heading frame, decoded as offsets from constant
+  # velocity (the original decodes plain displacements: --set model.residual=false).
+  frame: heading
+  residual: true
 train:
   lr: 0.001
   batch_size: 64

@@ -5,7 +5,10 @@ model:
   hidden_dim: 128
   decoder_dim: 128
   pooling: social
-  augment_rotation: true
+  augment_rotation: false
+  # Heading-aligned frames make the network rotation-invariant (rotation
+  # augmentation would change nothing).
+  frame: heading
 train:
   lr: 0.003
   batch_size: 32

@@ -2,6 +2,9 @@
 model:
   hidden_dim: 128
   decoder_dim: 128
+  # Heading-aligned frames make the network rotation-invariant (rotation
+  # augmentation would change nothing).
+  frame: heading
 train:
   lr: 0.001
   batch_size: 32

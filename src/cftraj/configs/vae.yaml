@@ -9,7 +9,10 @@ model:
   beta: 1.0
   recon: nll
   eval_samples: 20
-  augment_rotation: true
+  augment_rotation: false
+  # Heading-aligned frames make the network rotation-invariant (rotation
+  # augmentation would change nothing).
+  frame: heading
 train:
   lr: 0.003
   batch_size: 32

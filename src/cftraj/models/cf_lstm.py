@@ -160,11 +160,18 @@ class CFLSTM(SocialLSTM):
         if self._teacher is None:
             raise CftrajError("CF-LSTM with matching != none needs a teacher (attach_teacher)")
         teacher = self._teacher.to(l2.device)
+        # The teacher reads the whole scene (its graphs span every agent); the bound is
+        # formed for the rows the student was trained on (``train_rows``).
+        rows = out.aux.get("rows")
         with torch.no_grad():
             if self.config.matching == "gmm":
                 q = teacher.mixture(batch)  # type: ignore[attr-defined]
+                if rows is not None:
+                    q = type(q)(q.w[rows], q.mu[rows], q.var[rows])
             else:
                 z = teacher.latent(batch)  # type: ignore[attr-defined]
+                if rows is not None:
+                    z = z[rows]
         if self.config.matching == "gmm":
             l1 = gmm_kl_upper_bound(
                 out.aux["p_w"],

@@ -21,12 +21,14 @@ from torch import Tensor, nn
 from cftraj.data.batch import SceneBatch
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.components import (
+    GridPairs,
     GridSpec,
     HistoryEncoder,
     LSTMDecoder,
     RowFrame,
     build_pooling,
     grid_pairs,
+    occupied_variant,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput, register_model
 
@@ -53,6 +55,12 @@ class SocialLSTMConfig:
             this option existed).
         pos_scale: metres per network unit; ``None`` takes the dataset's
             (``ModelContext.pos_scale``).
+        train_rows: rows trained on: ``all`` (every agent, the default), ``focal``
+            (agents observed over the whole history) or ``ego`` (each window's first
+            row, as NGSIM's reference loaders do).  Every row is still encoded (its
+            encoding is its neighbours' social input), but only these rows are pooled
+            and decoded, which makes training several times faster in dense scenes.
+            Prediction always covers every row.
     """
 
     embed_dim: int = 32
@@ -64,6 +72,7 @@ class SocialLSTMConfig:
     residual: bool = True
     frame: Literal["scene", "heading"] = "scene"
     pos_scale: float | None = None
+    train_rows: Literal["all", "focal", "ego"] = "all"
 
 
 class SocialLSTM(LearnedPredictor):
@@ -76,7 +85,7 @@ class SocialLSTM(LearnedPredictor):
         grid_kwargs = config.grid if config.grid is not None else context.grid
         self.grid = GridSpec(**grid_kwargs) if grid_kwargs else GridSpec.metric(13, 3, 4.6)
         self.encoder = HistoryEncoder(3, config.embed_dim, config.hidden_dim)
-        self.pool = build_pooling(config.pooling, config.hidden_dim, self.grid)
+        self.pool = occupied_variant(build_pooling(config.pooling, config.hidden_dim, self.grid))
         self.dyn = nn.Sequential(nn.Linear(config.hidden_dim, config.dyn_dim), nn.LeakyReLU(0.1))
         self.context_dim = config.dyn_dim + self.pool.out_dim
         self.decoder = LSTMDecoder(self.context_dim, config.decoder_dim, context.n_fut)
@@ -90,40 +99,78 @@ class SocialLSTM(LearnedPredictor):
         """The local frame the networks read and write in (see ``frame``, ``pos_scale``)."""
         return RowFrame.of(batch, rotate=self.config.frame == "heading", scale=self.pos_scale)
 
-    def to_scene(self, batch: SceneBatch, rel: Tensor, frame: RowFrame | None = None) -> Tensor:
+    def to_scene(self, batch: SceneBatch, rel: Tensor, rows: Tensor | None = None) -> Tensor:
         """Decoder Gaussians ``(N, ..., F, 5)`` in the local frame → absolute scene
-        metres, with the constant-velocity offsets added if ``residual``."""
-        frame = self.row_frame(batch) if frame is None else frame
+        metres, with the constant-velocity offsets added if ``residual``.  With
+        ``rows`` (indices), ``rel`` holds those rows only."""
+        frame = self.row_frame(batch)
+        if rows is not None:
+            frame = frame.select(rows)
         if self.config.residual:
             n_fut = rel.shape[-2]
-            cv = frame.vectors_to_local(cv_offsets(batch, n_fut))
+            cv = cv_offsets(batch, n_fut)
+            cv = frame.vectors_to_local(cv if rows is None else cv[rows])
             cv = cv.reshape(cv.shape[0], *([1] * (rel.ndim - 3)), n_fut, 2)
             rel = torch.cat([rel[..., :2] + cv, rel[..., 2:]], dim=-1)
         return frame.gaussian_to_scene(rel)
 
-    def encode(self, batch: SceneBatch) -> tuple[Tensor, Tensor, Tensor]:
-        """Per-row encoding ``(N, hidden)``, pooled social features ``(N, pool_dim)`` and the
-        decoder context ``(N, context_dim)``."""
+    def encode(
+        self, batch: SceneBatch, rows: Tensor | None = None
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Encoding ``(R, hidden)``, pooled social features ``(R, pool_dim)`` and decoder
+        context ``(R, context_dim)`` of ``rows`` (indices; all ``N`` rows if None).
+        Every row is encoded either way: the pooled features read the neighbours'."""
         hidden = self.encoder(self.row_frame(batch).history(batch))
         pairs = grid_pairs(batch, self.grid)
-        social = self.pool(hidden, batch, pairs)
-        context = _cat(self.dyn(hidden), social)
-        return hidden, social, context
+        if rows is None:
+            social = self.pool(hidden, batch, pairs)
+            return hidden, social, _cat(self.dyn(hidden), social)
+        member = torch.zeros(batch.num_rows, dtype=torch.bool, device=hidden.device)
+        member[rows] = True
+        keep = member[pairs.focal]
+        compact = torch.cumsum(member, 0) - 1
+        sub = GridPairs(compact[pairs.focal[keep]], pairs.neighbour[keep], pairs.cell[keep])
+        social = self.pool(hidden, batch, sub, n_rows=len(rows))
+        own = hidden[rows]
+        return own, social, _cat(self.dyn(own), social)
 
-    def decode(self, batch: SceneBatch, context: Tensor) -> ModelOutput:
-        """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context."""
-        gaussian = self.to_scene(batch, self.decoder(context, batch.fut.shape[1]))
-        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
+    def decode(self, batch: SceneBatch, context: Tensor, rows: Tensor | None = None) -> ModelOutput:
+        """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context of
+        ``rows`` (all if None).  Rows not decoded get a placeholder (standing still,
+        unit sigmas) and ``aux["decoded"]`` marks the decoded ones for the loss."""
+        n_fut = batch.fut.shape[1]
+        gaussian = self.to_scene(batch, self.decoder(context, n_fut), rows)
+        if rows is None:
+            return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
+        still = batch.hist[:, -1:, :].expand(-1, n_fut, -1)
+        unit = still.new_tensor([1.0, 1.0, 0.0]).expand(batch.num_rows, n_fut, 3)
+        full = torch.cat([still, unit], dim=-1).index_copy(0, rows, gaussian)
+        decoded = torch.zeros(batch.num_rows, dtype=torch.bool, device=full.device)
+        decoded[rows] = True
+        return ModelOutput(mean=full[..., :2], gaussian=full, aux={"decoded": decoded})
+
+    def loss_rows(self, batch: SceneBatch) -> Tensor | None:
+        """Indices of the rows trained on (``train_rows``), or None for all of them."""
+        if self.config.train_rows == "all":
+            return None
+        if self.config.train_rows == "focal":
+            return batch.focal.nonzero(as_tuple=True)[0]
+        return batch.window_ptr[:-1]
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
-        hidden, social, context = self.encode(batch)
-        out = self.decode(batch, context)
+        rows = self.loss_rows(batch) if self.training else None
+        hidden, social, context = self.encode(batch, rows)
+        out = self.decode(batch, context, rows)
         out.aux.update({"hidden": hidden, "social": social, "context": context})
+        if rows is not None:
+            out.aux["rows"] = rows
         return out
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None
-        nll = masked_mean_nll(out.gaussian, batch.fut, batch.fut_valid)
+        decoded = out.aux.get("decoded")
+        mask = batch.fut_valid if decoded is None else batch.fut_valid & decoded[:, None]
+        nll = masked_mean_nll(out.gaussian, batch.fut, mask)
         return {"loss": nll, "nll": nll.detach()}
 
 

@@ -30,11 +30,13 @@ from cftraj.models.components.grid import (
 )
 from cftraj.models.components.pooling import (
     NoPooling,
+    OccupiedSocialConvPooling,
     Pooling,
     PoolingKind,
     SocialConvPooling,
     SocialPooling,
     build_pooling,
+    occupied_variant,
     social_tensor,
 )
 
@@ -52,6 +54,7 @@ __all__ = [
     "HistoryEncoder",
     "LSTMDecoder",
     "NoPooling",
+    "OccupiedSocialConvPooling",
     "Pooling",
     "PoolingKind",
     "SocialConvPooling",
@@ -62,6 +65,7 @@ __all__ = [
     "grid_pairs",
     "last_heading",
     "last_position",
+    "occupied_variant",
     "relative_history",
     "rotate_gaussian",
     "rotate_points",

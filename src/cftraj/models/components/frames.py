@@ -181,6 +181,10 @@ class RowFrame:
             sin = batch.hist.new_zeros(batch.num_rows)
         return cls(last_position(batch), cos, sin, float(scale))
 
+    def select(self, rows: Tensor) -> RowFrame:
+        """The frames of ``rows`` (indices) only."""
+        return RowFrame(self.origin[rows], self.cos[rows], self.sin[rows], self.scale)
+
     def vectors_to_local(self, v: Tensor) -> Tensor:
         """Scene displacements ``(N, ..., 2)`` (metres) → local units."""
         return rotate_points(v, self.cos, -self.sin) / self.scale

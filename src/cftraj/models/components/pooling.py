@@ -3,7 +3,9 @@
 All modules share one call, ``pool(hidden, batch, pairs) -> (N, out_dim)``, with
 ``hidden`` the ``(N, D)`` encodings of *all* rows (focal and neighbours alike) and
 ``pairs`` from :func:`~cftraj.models.components.grid.grid_pairs`, so a model swaps
-pooling by config.  Rows with no neighbours get the output of an empty grid.
+pooling by config.  Rows with no neighbours get the output of an empty grid.  ``n_rows`` (default
+``batch.num_rows``) lets a model pool for a subset of rows only: ``pairs.focal`` then
+indexes that subset while ``pairs.neighbour`` still indexes ``hidden``.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any, Literal
 
+import torch
 from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
@@ -18,11 +21,13 @@ from cftraj.models.components.grid import GridPairs, GridSpec
 
 __all__ = [
     "NoPooling",
+    "OccupiedSocialConvPooling",
     "Pooling",
     "PoolingKind",
     "SocialConvPooling",
     "SocialPooling",
     "build_pooling",
+    "occupied_variant",
     "social_tensor",
 ]
 
@@ -57,8 +62,10 @@ class Pooling(nn.Module, ABC):
     out_dim: int
 
     @abstractmethod
-    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
-        """``hidden`` ``(N, D)`` → ``(N, out_dim)``."""
+    def forward(
+        self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs, n_rows: int | None = None
+    ) -> Tensor:
+        """``hidden`` ``(N, D)`` → ``(n_rows, out_dim)``."""
 
 
 def _check_grid(grid: tuple[int, int]) -> tuple[int, int]:
@@ -101,9 +108,11 @@ class SocialConvPooling(Pooling):
         lon_after_convs = self.n_lon - 4
         self.out_dim = conv2 * (lon_after_convs // 2 + 1) * (self.n_lat - 2)
 
-    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
-        """``hidden`` ``(N, hidden_dim)`` → ``(N, out_dim)``."""
-        n = batch.num_rows
+    def forward(
+        self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs, n_rows: int | None = None
+    ) -> Tensor:
+        """``hidden`` ``(N, hidden_dim)`` → ``(n_rows, out_dim)``."""
+        n = batch.num_rows if n_rows is None else n_rows
         soc = social_tensor(hidden, pairs, n, self.n_lon * self.n_lat)  # (N, lat*lon, D)
         # cell = lat * n_lon + lon  ->  (N, n_lat, n_lon, D)  ->  (N, D, n_lon, n_lat)
         soc = soc.view(n, self.n_lat, self.n_lon, self.hidden_dim).permute(0, 3, 2, 1)
@@ -127,9 +136,11 @@ class SocialPooling(Pooling):
         self.embed = nn.Linear(self.n_lon * self.n_lat * hidden_dim, out_dim)
         self.act = nn.ReLU()
 
-    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
-        """``hidden`` ``(N, hidden_dim)`` → ``(N, out_dim)``."""
-        n = batch.num_rows
+    def forward(
+        self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs, n_rows: int | None = None
+    ) -> Tensor:
+        """``hidden`` ``(N, hidden_dim)`` → ``(n_rows, out_dim)``."""
+        n = batch.num_rows if n_rows is None else n_rows
         soc = social_tensor(hidden, pairs, n, self.n_lon * self.n_lat)
         return self.act(self.embed(soc.reshape(n, -1)))
 
@@ -141,9 +152,11 @@ class NoPooling(Pooling):
         super().__init__()
         self.out_dim = 0
 
-    def forward(self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs) -> Tensor:
-        """``hidden`` ``(N, D)`` → ``(N, 0)``."""
-        return hidden.new_zeros(batch.num_rows, 0)
+    def forward(
+        self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs, n_rows: int | None = None
+    ) -> Tensor:
+        """``hidden`` ``(N, D)`` → ``(n_rows, 0)``."""
+        return hidden.new_zeros(batch.num_rows if n_rows is None else n_rows, 0)
 
 
 def build_pooling(kind: PoolingKind, hidden_dim: int, grid: GridSpec, **options: Any) -> Pooling:
@@ -164,3 +177,54 @@ def build_pooling(kind: PoolingKind, hidden_dim: int, grid: GridSpec, **options:
     if kind == "none":
         return NoPooling(**options)
     raise ValueError(f"unknown pooling {kind!r}; expected 'social-conv', 'social' or 'none'")
+
+
+class OccupiedSocialConvPooling(SocialConvPooling):
+    """:class:`SocialConvPooling`, run only on rows with at least one neighbour.
+
+    Same module, weights and output as :class:`SocialConvPooling` (it is a subclass, so
+    checkpoints are interchangeable), two changes in how it computes:
+
+    * Rows whose grid is empty all get the same vector (the network applied to an empty
+      grid), so it is computed once instead of once per row.  On NGSIM's lane grid only
+      each window's ego has a grid at all: with 5 neighbours per ego that skips 5 of every
+      6 convolutions.
+    * The social tensor is scattered longitudinal-cell-major, so its ``(R, D, n_lon,
+      n_lat)`` view is already channels-last in memory: the convolutions read it without
+      a transposing copy and take oneDNN's channels-last path (about twice as fast on CPU
+      as the default layout for these shapes, measured by ``benchmarks/train_throughput.py``'s
+      profile).
+    """
+
+    def forward(
+        self, hidden: Tensor, batch: SceneBatch, pairs: GridPairs, n_rows: int | None = None
+    ) -> Tensor:
+        """``hidden`` ``(N, hidden_dim)`` → ``(n_rows, out_dim)``."""
+        n, d = batch.num_rows if n_rows is None else n_rows, self.hidden_dim
+        occupied = torch.zeros(n, dtype=torch.bool, device=hidden.device)
+        occupied[pairs.focal] = True
+        (rows,) = occupied.nonzero(as_tuple=True)
+        compact = torch.cumsum(occupied, 0) - 1
+        # cell = lat * n_lon + lon  ->  lon * n_lat + lat (longitudinal-major)
+        cell = (pairs.cell % self.n_lon) * self.n_lat + pairs.cell // self.n_lon
+        local = GridPairs(compact[pairs.focal], pairs.neighbour, cell)
+        soc = social_tensor(hidden, local, len(rows), self.n_lon * self.n_lat)
+        # (R, n_lon, n_lat, D) viewed as (R, D, n_lon, n_lat): channels-last, no copy.
+        soc = soc.view(len(rows), self.n_lon, self.n_lat, d).permute(0, 3, 1, 2)
+        pooled = self.net(soc)
+        if len(rows) == n:
+            return pooled
+        empty = self.net(hidden.new_zeros(1, self.n_lon, self.n_lat, d).permute(0, 3, 1, 2))
+        return empty.expand(n, -1).index_copy(0, rows, pooled)
+
+
+def occupied_variant(pool: Pooling) -> Pooling:
+    """``pool`` as an :class:`OccupiedSocialConvPooling` (fresh weights of the same
+    shapes) if it is a :class:`SocialConvPooling`, else ``pool`` itself."""
+    if not isinstance(pool, SocialConvPooling) or isinstance(pool, OccupiedSocialConvPooling):
+        return pool
+    conv1, conv2 = pool.net[0], pool.net[2]
+    assert isinstance(conv1, torch.nn.Conv2d) and isinstance(conv2, torch.nn.Conv2d)
+    return OccupiedSocialConvPooling(
+        pool.hidden_dim, (pool.n_lon, pool.n_lat), conv1.out_channels, conv2.out_channels
+    )
