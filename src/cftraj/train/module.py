@@ -99,24 +99,48 @@ class LitModel(pl.LightningModule):
 
 
 class EpochSeededSampler(Sampler[int]):
-    """A random order that depends only on (seed, epoch).
+    """A random order that depends only on (seed, epoch), shared out between processes.
 
     Lightning calls :meth:`set_epoch` before every epoch, so a run resumed from a
-    checkpoint sees exactly the batches the uninterrupted run would have seen.
+    checkpoint sees exactly the batches the uninterrupted run would have seen.  Under
+    DDP every process draws the same permutation and takes every ``world``-th index
+    from ``rank``; the last ``n % world`` indices of the epoch are dropped so that all
+    processes run the same number of steps (their gradients are averaged each step).
     """
 
-    def __init__(self, n: int, seed: int) -> None:
+    def __init__(self, n: int, seed: int, rank: int = 0, world: int = 1) -> None:
+        if not 0 <= rank < world:
+            raise ValueError(f"rank {rank} outside world size {world}")
         self.n, self.seed, self.epoch = n, seed, 0
+        self.rank, self.world = rank, world
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
     def __len__(self) -> int:
-        return self.n
+        return self.n // self.world
 
     def __iter__(self) -> Iterator[int]:
         gen = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
-        return iter(torch.randperm(self.n, generator=gen).tolist())
+        perm = torch.randperm(self.n, generator=gen)
+        return iter(perm[: len(self) * self.world][self.rank :: self.world].tolist())
+
+
+class ShardSampler(Sampler[int]):
+    """Indices ``rank, rank + world, ...``: every window evaluated exactly once across
+    processes (no padding by repetition, unlike ``DistributedSampler``), so metrics
+    summed over processes equal the single-process ones."""
+
+    def __init__(self, n: int, rank: int = 0, world: int = 1) -> None:
+        if not 0 <= rank < world:
+            raise ValueError(f"rank {rank} outside world size {world}")
+        self.n, self.rank, self.world = n, rank, world
+
+    def __len__(self) -> int:
+        return len(range(self.rank, self.n, self.world))
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(range(self.rank, self.n, self.world))
 
 
 class EpochSeed(pl.Callback):
@@ -155,12 +179,26 @@ class WindowDataModule(pl.LightningDataModule):
             self._sets[part] = self.info.load(self.data_dir, self.split, part)
         return self._sets[part]
 
+    def _rank_world(self) -> tuple[int, int]:
+        trainer = getattr(self, "trainer", None)
+        if trainer is None:
+            return 0, 1
+        return int(trainer.global_rank), int(trainer.world_size)
+
     def _loader(self, part: str, shuffle: bool) -> DataLoader:
+        """The part's loader; samplers are shared out by rank here (the trainer runs
+        with ``use_distributed_sampler=False``)."""
         ds = WindowDataset(self.windows(part))
+        rank, world = self._rank_world()
+        sampler: Sampler[int] = (
+            EpochSeededSampler(len(ds), self.seed, rank, world)
+            if shuffle
+            else ShardSampler(len(ds), rank, world)
+        )
         return DataLoader(
             ds,
             batch_size=self.batch_size,
-            sampler=EpochSeededSampler(len(ds), self.seed) if shuffle else None,
+            sampler=sampler,
             collate_fn=identity_collate,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,

@@ -230,6 +230,8 @@ def train(
         devices=devices,
         strategy=strategy,
         num_nodes=num_nodes,
+        # WindowDataModule shares the windows out by rank itself (see its samplers).
+        use_distributed_sampler=False,
         callbacks=[
             EarlyStopping(monitor="val_loss", patience=tc.patience, mode="min"),
             checkpoint,
