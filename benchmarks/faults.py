@@ -46,7 +46,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 CLI = [sys.executable, "-m", "cftraj", "--threads", "1"]
 #: Result fields that legitimately differ between runs (wall-clock timings).
-VOLATILE = {"seconds", "seconds_total", "wall_s", "stage_seconds", "elapsed_s"}
+VOLATILE = {"seconds", "seconds_total", "wall_s", "timings_sec"}
 
 
 @dataclass

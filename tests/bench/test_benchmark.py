@@ -51,6 +51,11 @@ def test_benchmark_runs_resumes_and_reports(tmp_path: Path, toy_dataset: Dataset
         )
     assert (tmp_path / "bm" / "figures" / "horizons.png").stat().st_size > 1000
     assert (tmp_path / "bm" / "figures" / "trajectories.png").stat().st_size > 1000
+    # Provenance: versions, seeds and which test data, in the report and beside it.
+    prov = json.loads((tmp_path / "bm" / "provenance.json").read_text())
+    assert prov["seeds"] == [0, 1] and "torch" in prov["versions"]
+    digest = prov["test_windows_sha256"]
+    assert len(digest) == 64 and digest in text
 
 
 def test_tables_mean_std_and_bold() -> None:
@@ -73,3 +78,24 @@ def test_tables_mean_std_and_bold() -> None:
     assert "| s | 2.000 ± 1.414 | **1.500 ± 0.000** |" in table
     titles = [t for t, _ in report_tables(with_averages(entries))]
     assert "ADE (m)" in titles
+
+
+def test_ngsim_average_leaves_out_the_pooled_split() -> None:
+    from cftraj.bench.runner import with_averages
+
+    def entry(split: str, ade: float, n: int) -> dict:
+        return {
+            "model": "cv",
+            "variant": "cv",
+            "seed": 0,
+            "ablation": False,
+            "dataset": "ngsim",
+            "split": split,
+            "n_trajectories": n,
+            "metrics": {"ade": ade},
+        }
+
+    entries = [entry("all-locations", 5.0, 30), entry("us-101", 2.0, 10), entry("i-80", 4.0, 20)]
+    avg = [e for e in with_averages(entries) if e["split"] == "average"]
+    assert len(avg) == 1
+    assert avg[0]["metrics"]["ade"] == 3.0 and avg[0]["n_trajectories"] == 30

@@ -9,15 +9,16 @@ and shared by every CF-LSTM variant that matches against it.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cftraj.data.registry import DatasetInfo, get_dataset
+from cftraj.data.registry import DATASETS, DatasetInfo, get_dataset
 from cftraj.errors import CftrajError
 from cftraj.evaluate import average_results, evaluate_windows
 from cftraj.io import check_writable, write_json_atomic
@@ -232,11 +233,16 @@ class Benchmark:
         return unit
 
 
+def _enters_average(entry: dict[str, Any]) -> bool:
+    info = DATASETS.get(entry.get("dataset", ""))
+    return info is None or bool(info.averaged([entry]))
+
+
 def with_averages(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Append an ``average`` entry per (variant, seed) over its evaluation splits."""
     groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
     for e in entries:
-        if e["split"] != "average":
+        if e["split"] != "average" and _enters_average(e):
             groups.setdefault((e["variant"], e["seed"]), []).append(e)
     out = list(entries)
     for (variant, seed), group in groups.items():
@@ -251,6 +257,23 @@ def with_averages(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
 PANEL_MODELS: tuple[str, ...] = ("cf-lstm", "cs-lstm", "s-gan")
 
 
+def data_digests(bench: Benchmark) -> dict[str, str]:
+    """Which data a report is about: the SHA-256 of the dataset's manifest file where it
+    has one (``manifest.json`` of a simulated dataset, ``report.json`` of prepared
+    NGSIM), and the fingerprint of the test windows evaluated (any dataset)."""
+    from cftraj.train.run import fingerprint
+
+    out: dict[str, str] = {}
+    for name in ("manifest.json", "report.json"):
+        path = Path(bench.data_dir) / name
+        if path.is_file():
+            out["manifest_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+            break
+    tests = [bench.info.load(bench.data_dir, s, "test") for s in bench.splits]
+    out["test_windows_sha256"] = fingerprint(*tests)
+    return out
+
+
 def write_report(
     bench: Benchmark, entries: list[dict[str, Any]], command: str, elapsed_s: float
 ) -> Path:
@@ -263,6 +286,18 @@ def write_report(
 
     entries = with_averages(entries)
     write_json_atomic(bench.out / "results.json", entries)
+    data = data_digests(bench)
+    write_json_atomic(
+        bench.out / "provenance.json",
+        {
+            "command": command,
+            "seeds": list(bench.seeds),
+            "budget": asdict(bench.budget),
+            "versions": versions(),
+            "data_dir": str(bench.data_dir),
+            **data,
+        },
+    )
     figs = bench.out / "figures"
     plot_horizon_curves(entries, figs / "horizons.png")
     seed = bench.seeds[0]
@@ -291,6 +326,10 @@ def write_report(
         "",
         f"Seeds: {', '.join(map(str, bench.seeds))}; training budget: {bench.budget}; "
         f"wall time {elapsed_s / 60:.1f} min; versions: {versions()}.",
+        "",
+        "Data: "
+        + "; ".join(f"{k.replace('_', ' ')} `{v}`" for k, v in data.items())
+        + " (also in provenance.json).",
         "",
         "Values are mean ± std over seeds where there is more than one; the best entry of "
         "each row is bold. Collision rates are % of evaluated trajectories; RMSE/ADE/FDE in "

@@ -77,8 +77,9 @@ def run(args: argparse.Namespace) -> int:
                 "metrics": metrics,
             }
         )
-    if len(entries) > 1:
-        entries.append(average_results(entries))
+    averaged = info.averaged(entries)
+    if len(averaged) > 1:
+        entries.append(average_results(averaged))
     print_results(entries)
     if args.out is not None:
         write_json_atomic(args.out, entries if split == "all" else entries[0])

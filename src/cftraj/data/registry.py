@@ -44,6 +44,9 @@ class DatasetInfo:
         train_split: if set, one model trained on this split serves every evaluation
             split (e.g. all synthetic scenarios); otherwise each split trains its own
             (ETH/UCY leave-one-out).
+        pooled_split: a split whose test set is the union of the others' (NGSIM's
+            ``all-locations``): reported, but left out of the average over splits, which
+            would otherwise count its windows twice.
         pos_scale: metres per network unit: learned models divide their inputs by it
             and multiply their outputs by it, so that vehicles (tens of metres per
             history) and pedestrians (a few metres) both reach the network at the order
@@ -59,6 +62,11 @@ class DatasetInfo:
     grid: dict = field(default_factory=dict)
     train_split: str | None = None
     pos_scale: float = 1.0
+    pooled_split: str | None = None
+
+    def averaged(self, entries: list[dict]) -> list[dict]:
+        """The result entries that enter the average over splits (see ``pooled_split``)."""
+        return [e for e in entries if e["split"] != self.pooled_split]
 
 
 def _ethucy_load(data_dir: Path, split: str, part: str) -> WindowSet:
@@ -114,6 +122,7 @@ DATASETS: dict[str, DatasetInfo] = {
         # The CS-LSTM 13 x 3 lane grid; cells come from the prepared windows.
         grid={"kind": "lane"},
         pos_scale=10.0,
+        pooled_split="all-locations",
     ),
 }
 
