@@ -23,8 +23,10 @@ finished is not counted as a kill.  The summary line
 (runs, kills, resumes, mismatches) is what the README quotes; the exit status is 1 on
 any mismatch.
 
-The jobs are small (a 120-clip dataset, a synthetic NGSIM file of 60,000 rows, short
-trainings) so the whole script takes a few minutes on two cores.
+The jobs are small (a 120-clip dataset, a synthetic NGSIM file of 600,000 rows, short
+trainings) so the whole script takes several minutes on two cores.  Kills that land
+while the command is still importing test little; the summary says how many restarts
+found finished units or a checkpoint to resume from.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class Job:
     name: str
     argv: list[str]  # "{out}" is replaced by the output folder
     compare: str  # files | prepare | weights | results
+    state: str  # glob of the finished units / checkpoints a restart resumes from
 
 
 @dataclass
@@ -61,6 +64,7 @@ class Tally:
     runs: int = 0
     kills: int = 0
     resumes: int = 0
+    from_state: int = 0
     mismatches: int = 0
     leftovers: int = 0
     notes: list[str] = field(default_factory=list)
@@ -156,6 +160,8 @@ def run_job(job: Job, work: Path, trials: int, kills: int, rng: np.random.Genera
             if _kill_after(argv, log, delay):
                 tally.kills += 1
                 tally.resumes += 1
+                # Did the killed run leave finished units for the restart to resume from?
+                tally.from_state += any(p.is_file() for p in out.glob(job.state))
         _run(argv, log)
         tally.runs += 1
         ok = _fingerprint(job, out) == want
@@ -179,22 +185,23 @@ def jobs(work: Path, names: list[str]) -> list[Job]:
     train = ["--dataset", "synthetic", "--data-dir", str(data)]
     for name in names:
         if name == "simulate":
-            out.append(Job(name, [*CLI, *sim], "files"))
+            out.append(Job(name, [*CLI, *sim], "files", "runs/run-*.json"))
         elif name == "prepare":
             sys.path.insert(0, str(HERE))
             from ngsim_prepare import write_synthetic
 
             shutil.rmtree(ngsim_raw, ignore_errors=True)
-            inputs = write_synthetic(ngsim_raw, 60_000, "txt", 25.0, seed=0)
+            inputs = write_synthetic(ngsim_raw, 600_000, "txt", 25.0, seed=0)
             argv = [*CLI, "prepare", "ngsim", "--input", *map(str, inputs), "--out", "{out}"]
-            out.append(Job(name, argv, "prepare"))
+            out.append(Job(name, argv, "prepare", "report.json"))
         elif name == "train":
-            argv = [*CLI, "train", "v-lstm", *train, "--out", "{out}", "--max-epochs", "3"]
-            out.append(Job(name, argv, "weights"))
+            argv = [*CLI, "train", "v-lstm", *train, "--out", "{out}", "--max-epochs", "12"]
+            argv += ["--set", "train.patience=12"]
+            out.append(Job(name, argv, "weights", "checkpoints/last.ckpt"))
         elif name == "benchmark":
-            argv = [*CLI, "benchmark", *train, "--out", "{out}", "--models", "cv,v-lstm"]
-            argv += ["--ablations", "none", "--max-epochs", "2"]
-            out.append(Job(name, argv, "results"))
+            argv = [*CLI, "benchmark", *train, "--out", "{out}", "--models", "cv,v-lstm,s-lstm"]
+            argv += ["--ablations", "none", "--max-epochs", "3"]
+            out.append(Job(name, argv, "results", "units/*.json"))
         else:
             raise SystemExit(f"unknown job {name!r}")
     return out
@@ -218,19 +225,20 @@ def main() -> None:
     t0 = time.perf_counter()
     for job in jobs(args.workdir, names):
         tally = run_job(job, args.workdir, args.trials, args.kills, rng)
-        for k in ("runs", "kills", "resumes", "mismatches", "leftovers"):
+        for k in ("runs", "kills", "resumes", "from_state", "mismatches", "leftovers"):
             setattr(total, k, getattr(total, k) + getattr(tally, k))
         total.notes += tally.notes
         print(
-            f"{job.name}: runs {tally.runs}, kills {tally.kills}, resumes {tally.resumes}, "
-            f"mismatches {tally.mismatches}",
+            f"{job.name}: runs {tally.runs}, kills {tally.kills}, resumes {tally.resumes} "
+            f"({tally.from_state} from saved units/checkpoints), mismatches {tally.mismatches}",
             flush=True,
         )
     for note in total.notes:
         print(note)
     print(
         f"fault injection ({', '.join(names)}): runs {total.runs}, kills {total.kills}, "
-        f"resumes {total.resumes}, mismatches {total.mismatches}; temporary files left "
+        f"resumes {total.resumes} ({total.from_state} from saved units/checkpoints), "
+        f"mismatches {total.mismatches}; temporary files left "
         f"{total.leftovers} ({(time.perf_counter() - t0) / 60:.1f} min)"
     )
     sys.exit(1 if total.mismatches else 0)

@@ -422,3 +422,19 @@ def test_online_em_reseeds_a_dead_component() -> None:
     gmm.update(x[200:400])
     assert gmm.w.min() > 0.01 / 3 and gmm.mu.abs().max() < 20
     assert torch.allclose(gmm.w.sum(), torch.tensor(1.0, dtype=torch.float64))
+
+
+def test_mixture_of_a_row_subset_equals_those_rows_of_all() -> None:
+    from cftraj.models.learned import ModelContext, build_model
+    from tests.models.components._batches import random_batch
+
+    batch = random_batch(5, [4, 2, 3])
+    torch.manual_seed(0)
+    teacher = build_model("teacher", {}, ModelContext(4, 3, 0.4)).eval()
+    rows = torch.tensor([0, 4, 6])
+    with torch.no_grad():
+        full, part = teacher.mixture(batch), teacher.mixture(batch, focal=rows)
+        z_full, z_part = teacher.latent(batch), teacher.latent(batch, focal=rows)
+    for a, b in zip(part, full, strict=True):
+        torch.testing.assert_close(a, b[rows])
+    torch.testing.assert_close(z_part, z_full[rows])

@@ -163,15 +163,12 @@ class CFLSTM(SocialLSTM):
         # The teacher reads the whole scene (its graphs span every agent); the bound is
         # formed for the rows the student was trained on (``train_rows``).
         rows = out.aux.get("rows")
+        subset = {} if rows is None else {"focal": rows}
         with torch.no_grad():
             if self.config.matching == "gmm":
-                q = teacher.mixture(batch)  # type: ignore[attr-defined]
-                if rows is not None:
-                    q = type(q)(q.w[rows], q.mu[rows], q.var[rows])
+                q = teacher.mixture(batch, **subset)  # type: ignore[attr-defined]
             else:
-                z = teacher.latent(batch)  # type: ignore[attr-defined]
-                if rows is not None:
-                    z = z[rows]
+                z = teacher.latent(batch, **subset)  # type: ignore[attr-defined]
         if self.config.matching == "gmm":
             l1 = gmm_kl_upper_bound(
                 out.aux["p_w"],

@@ -215,17 +215,25 @@ class Teacher(LearnedModel):
 
     # -- the student's interface ---------------------------------------------------------
 
-    def mixture(self, batch: SceneBatch, *, kind: MixtureKind | None = None) -> Mixture:
-        """Q(o) of every row: ``w`` ``(N, M_Q)``, ``mu`` and ``var`` ``(N, M_Q, D)``.
+    def mixture(
+        self,
+        batch: SceneBatch,
+        *,
+        kind: MixtureKind | None = None,
+        focal: Tensor | None = None,
+    ) -> Mixture:
+        """Q(o) of every row (or of the rows ``focal``, indices): ``w`` ``(N, M_Q)``,
+        ``mu`` and ``var`` ``(N, M_Q, D)``.  Each row's graphs still span all agents.
 
         ``kind`` overrides the configured mixture (``global`` works for every teacher,
         ``deep`` only for teachers trained with ``mixture: deep``).
         """
-        return self._mixture_of(self.encode(batch), kind)
+        return self._mixture_of(self.encode(batch, focal=focal), kind)
 
-    def latent(self, batch: SceneBatch) -> Tensor:
-        """``(N, D)`` observation latent: the mean of the valid frames' ``z_t``."""
-        enc = self.encode(batch)
+    def latent(self, batch: SceneBatch, *, focal: Tensor | None = None) -> Tensor:
+        """``(N, D)`` observation latent (of the rows ``focal`` if given): the mean of the
+        valid frames' ``z_t``."""
+        enc = self.encode(batch, focal=focal)
         valid = enc.frame_valid
         z = torch.where(valid[..., None], enc.z, 0.0).sum(1)
         return z / valid.sum(1, keepdim=True).clamp_min(1).to(z.dtype)
