@@ -107,7 +107,8 @@ def _files(root: Path, patterns: list[str]) -> dict[str, str]:
     out: dict[str, str] = {}
     for pat in patterns:
         for p in sorted(root.glob(pat)):
-            if p.is_file():
+            # Temporary files are not results (counted apart by _leftovers).
+            if p.is_file() and not _is_temporary(p):
                 out[str(p.relative_to(root))] = _sha(p)
     return out
 
@@ -133,9 +134,14 @@ def _fingerprint(job: Job, out: Path) -> object:
     raise ValueError(job.compare)
 
 
+def _is_temporary(p: Path) -> bool:
+    """The names :func:`cftraj.io.atomic_path` writes to before renaming."""
+    return p.name.startswith(".") and p.name.endswith(".tmp")
+
+
 def _leftovers(out: Path) -> list[str]:
-    """Temporary files a finished command should not leave behind."""
-    return [str(p.relative_to(out)) for p in out.rglob("*") if ".tmp" in p.name]
+    """Temporary files left by killed runs (never taken for results)."""
+    return [str(p.relative_to(out)) for p in out.rglob("*") if _is_temporary(p)]
 
 
 def run_job(job: Job, work: Path, trials: int, kills: int, rng: np.random.Generator) -> Tally:
