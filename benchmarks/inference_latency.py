@@ -3,8 +3,9 @@
     python benchmarks/inference_latency.py [--model cf-lstm] [--agents 10,50,200] [--repeat 50]
 
 A scene is one window with every agent predicted (16 observed points, 25 predicted,
-5 Hz, vehicles on a 4-lane road, the synthetic benchmark's metric grid).  The weights
-are random: latency does not depend on their values.  Reports the median and 90th
+5 Hz, vehicles on a 4-lane road, the synthetic benchmark's metric grid).  The model
+has its packaged configuration (``cftraj/configs/MODEL.yaml``) and random weights:
+latency does not depend on their values.  Reports the median and 90th
 percentile per scene, and agents per second.
 """
 
@@ -20,6 +21,7 @@ import torch
 from cftraj.data.scene import scene_from_table
 from cftraj.models.learned import ModelContext, build_model
 from cftraj.predict import scene_batch
+from cftraj.train.run import default_config
 
 GRID = {"kind": "metric", "n_lon": 13, "n_lat": 5, "cell_size": 4.6}
 
@@ -52,8 +54,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    ctx = ModelContext(n_hist=16, n_fut=25, dt=0.2, dataset="synthetic", grid=GRID)
-    model = build_model(args.model, {}, ctx).eval()
+    ctx = ModelContext(n_hist=16, n_fut=25, dt=0.2, dataset="synthetic", grid=GRID, pos_scale=10.0)
+    config = default_config(args.model).get("model", {})
+    model = build_model(args.model, config, ctx).eval()
     print(f"{args.model}, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(f"{'agents':>7} {'median ms':>10} {'p90 ms':>8} {'agents/s':>10}")
     for n in [int(a) for a in args.agents.split(",")]:
