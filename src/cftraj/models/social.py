@@ -61,6 +61,11 @@ class SocialLSTMConfig:
             encoding is its neighbours' social input), but only these rows are pooled
             and decoded, which makes training several times faster in dense scenes.
             Prediction always covers every row.
+        precision: ``fp32``, or ``bf16`` to run the encoder, the pooling and the
+            decoder LSTM under bfloat16 autocast (several times faster on CPUs with AMX
+            or AVX-512 BF16) while the Gaussian head, the positions and the losses stay
+            in float32: a bfloat16 mean would be off by up to 0.4 % of its value, half
+            a metre at highway distances.
     """
 
     embed_dim: int = 32
@@ -73,6 +78,7 @@ class SocialLSTMConfig:
     frame: Literal["scene", "heading"] = "scene"
     pos_scale: float | None = None
     train_rows: Literal["all", "focal", "ego"] = "all"
+    precision: Literal["fp32", "bf16"] = "fp32"
 
 
 class SocialLSTM(LearnedPredictor):
@@ -134,12 +140,29 @@ class SocialLSTM(LearnedPredictor):
         own = hidden[rows]
         return own, social, _cat(self.dyn(own), social)
 
+    def autocast(self, like: Tensor) -> torch.autocast:
+        """bfloat16 autocast if ``precision`` is ``bf16`` (a no-op context otherwise)."""
+        return torch.autocast(
+            like.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"
+        )
+
+    def decode_local(self, inputs: Tensor, n_fut: int) -> Tensor:
+        """The decoder on ``(R, in)`` → ``(R, F, 5)`` in the local frame; under ``bf16``
+        only its LSTM is (the Gaussian head stays float32)."""
+        if self.config.precision == "fp32":
+            return self.decoder(inputs, n_fut)
+        with self.autocast(inputs):
+            # Cast before expanding: autocast would otherwise cast all F copies.
+            steps = inputs.to(torch.bfloat16)[:, None, :].expand(-1, n_fut, -1)
+            out, _ = self.decoder.lstm(steps)
+        return self.decoder.head(out.float())
+
     def decode(self, batch: SceneBatch, context: Tensor, rows: Tensor | None = None) -> ModelOutput:
         """Absolute bivariate Gaussians ``(N, F, 5)`` from the decoder context of
         ``rows`` (all if None).  Rows not decoded get a placeholder (standing still,
         unit sigmas) and ``aux["decoded"]`` marks the decoded ones for the loss."""
         n_fut = batch.fut.shape[1]
-        gaussian = self.to_scene(batch, self.decoder(context, n_fut), rows)
+        gaussian = self.to_scene(batch, self.decode_local(context, n_fut), rows)
         if rows is None:
             return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian)
         still = batch.hist[:, -1:, :].expand(-1, n_fut, -1)
@@ -159,7 +182,9 @@ class SocialLSTM(LearnedPredictor):
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         rows = self.loss_rows(batch) if self.training else None
-        hidden, social, context = self.encode(batch, rows)
+        with self.autocast(batch.hist):
+            hidden, social, context = self.encode(batch, rows)
+        hidden, social, context = hidden.float(), social.float(), context.float()
         out = self.decode(batch, context, rows)
         out.aux.update({"hidden": hidden, "social": social, "context": context})
         if rows is not None:

@@ -155,11 +155,18 @@ def test_mse_weight_adds_the_means_squared_error() -> None:
     torch.testing.assert_close(losses["loss"], losses["nll"] + 0.5 * sq)
 
 
-def test_bf16_precision_keeps_float32_outputs_close_to_fp32() -> None:
+@pytest.mark.parametrize(
+    ("name", "cfg"),
+    [
+        ("cs-lstm", {"use_maneuvers": True}),
+        ("cf-lstm", {"hidden_dim": 16, "frame": "heading", "matching": "none"}),
+    ],
+)
+def test_bf16_precision_keeps_float32_outputs_close_to_fp32(name: str, cfg: dict) -> None:
     torch.manual_seed(0)
     batch = random_batch(5, [3, 2])
-    fp32 = build_model("cs-lstm", {"use_maneuvers": True}, CTX)
-    bf16 = build_model("cs-lstm", {"use_maneuvers": True, "precision": "bf16"}, CTX)
+    fp32 = build_model(name, cfg, CTX)
+    bf16 = build_model(name, {**cfg, "precision": "bf16"}, CTX)
     bf16.load_state_dict(fp32.state_dict())
     a, b = fp32.predict(batch), bf16.predict(batch)  # type: ignore[attr-defined]
     assert b.gaussian is not None and b.gaussian.dtype == torch.float32

@@ -90,11 +90,7 @@ class CSLSTMConfig(SocialLSTMConfig):
         train_rows: rows in the loss: ``all``, ``focal`` or ``ego`` (each window's
             first row; see the module docstring).
         augment_rotation: rotate each training window by a random angle.
-        precision: ``fp32``, or ``bf16`` to run the encoder, the social convolutions
-            and the decoder LSTM under bfloat16 autocast (several times faster on CPUs
-            with AMX or AVX-512 BF16) while the Gaussian head, the positions and the
-            losses stay in float32: a bfloat16 mean would be off by up to 0.4 % of
-            its value, half a metre at highway distances.
+        precision: as the family's (``fp32`` or ``bf16``).
     """
 
     hidden_dim: int = 64
@@ -107,7 +103,6 @@ class CSLSTMConfig(SocialLSTMConfig):
     brake_ratio: float = 0.8
     train_rows: Literal["all", "focal", "ego"] = "all"
     augment_rotation: bool = False
-    precision: Literal["fp32", "bf16"] = "fp32"
 
     def __post_init__(self) -> None:
         if (
@@ -208,23 +203,8 @@ class CSLSTM(SocialLSTM):
             return with_random_rotation(self._forward, batch)
         return self._forward(batch)
 
-    def _autocast(self, like: Tensor) -> torch.autocast:
-        return torch.autocast(
-            like.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"
-        )
-
-    def _decode(self, inputs: Tensor, n_fut: int) -> Tensor:
-        """The decoder on ``(R, in)`` → ``(R, F, 5)``; under ``bf16`` only its LSTM is."""
-        if self.config.precision == "fp32":
-            return self.decoder(inputs, n_fut)
-        with self._autocast(inputs):
-            # Cast before expanding: autocast would otherwise cast all F copies.
-            steps = inputs.to(torch.bfloat16)[:, None, :].expand(-1, n_fut, -1)
-            out, _ = self.decoder.lstm(steps)
-        return self.decoder.head(out.float())
-
     def _forward(self, batch: SceneBatch) -> ModelOutput:
-        with self._autocast(batch.hist):
+        with self.autocast(batch.hist):
             hidden, social, context = self.encode(batch)
         hidden, social, context = hidden.float(), social.float(), context.float()
         aux = {"hidden": hidden, "social": social, "context": context}
@@ -246,13 +226,13 @@ class CSLSTM(SocialLSTM):
         decoded = self._train_rows(batch) if self.training else None
         if decoded is not None:
             (rows,) = decoded.nonzero(as_tuple=True)
-            part = self._decode(decoder_in[rows], n_fut)
+            part = self.decode_local(decoder_in[rows], n_fut)
             # Rows not decoded stand still with unit sigmas; the loss masks them out.
             rel = part.new_tensor([0.0, 0.0, 1.0, 1.0, 0.0]).expand(batch.num_rows, n_fut, 5)
             rel = rel.index_copy(0, rows, part)
             aux["decoded"] = decoded
         else:
-            rel = self._decode(decoder_in, n_fut)
+            rel = self.decode_local(decoder_in, n_fut)
         gaussian = self.to_scene(batch, rel)
         return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
 
