@@ -155,6 +155,7 @@ class Benchmark:
                 unit = self._run_unit(v, train_split, eval_splits, seed)
                 for e in unit:
                     e["seconds"] = round(time.perf_counter() - t0, 1)
+                    e["unit"] = path.stem
                 write_json_atomic(path, unit)
                 entries += unit
             if progress is not None:
@@ -257,6 +258,16 @@ def with_averages(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
 PANEL_MODELS: tuple[str, ...] = ("cf-lstm", "cs-lstm", "s-gan")
 
 
+def unit_seconds(entries: list[dict[str, Any]]) -> float:
+    """Seconds the units took, each counted once (its entries share the number)."""
+    per_unit = {
+        e.get("unit", (e["variant"], e["seed"], e["seconds"])): e["seconds"]
+        for e in entries
+        if "seconds" in e
+    }
+    return float(sum(per_unit.values()))
+
+
 def data_digests(bench: Benchmark) -> dict[str, str]:
     """Which data a report is about: the SHA-256 of the dataset's manifest file where it
     has one (``manifest.json`` of a simulated dataset, ``report.json`` of prepared
@@ -325,7 +336,9 @@ def write_report(
         f"Command: `{command}`",
         "",
         f"Seeds: {', '.join(map(str, bench.seeds))}; training budget: {bench.budget}; "
-        f"wall time {elapsed_s / 60:.1f} min; versions: {versions()}.",
+        f"wall time {elapsed_s / 60:.1f} min (this invocation; the units' own times, "
+        f"training and evaluation, sum to {unit_seconds(entries) / 60:.1f} min, resumed "
+        f"units included); versions: {versions()}.",
         "",
         "Data: "
         + "; ".join(f"{k.replace('_', ' ')} `{v}`" for k, v in data.items())
