@@ -61,6 +61,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="epochs for teachers (default: --max-epochs)",
     )
     p.add_argument(
+        "--patience",
+        type=int,
+        default=3,
+        help="early-stopping patience in epochs (default 3)",
+    )
+    p.add_argument(
         "--limit-train-batches",
         type=float,
         default=1.0,
@@ -88,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         budget=Budget(
             max_epochs=args.max_epochs,
             limit_train_batches=args.limit_train_batches,
+            patience=args.patience,
             teacher_epochs=args.teacher_epochs,
         ),
         accelerator=args.accelerator,
