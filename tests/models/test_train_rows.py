@@ -11,7 +11,7 @@ from tests.models.components._batches import random_batch
 CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 7, "n_lat": 5, "cell_size": 2.0})
 
 
-@pytest.mark.parametrize("name", ["v-lstm", "s-lstm", "cf-lstm"])
+@pytest.mark.parametrize("name", ["v-lstm", "s-lstm", "cs-lstm", "cf-lstm"])
 @pytest.mark.parametrize("rows", ["ego", "focal"])
 def test_subset_rows_match_the_full_computation(name: str, rows: str) -> None:
     batch = random_batch(4, [4, 1, 3, 5])

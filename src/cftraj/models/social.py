@@ -191,11 +191,14 @@ class SocialLSTM(LearnedPredictor):
             out.aux["rows"] = rows
         return out
 
+    def loss_mask(self, batch: SceneBatch, out: ModelOutput) -> Tensor:
+        """``(N, F)`` the valid future steps of the decoded rows (see :meth:`decode`)."""
+        decoded = out.aux.get("decoded")
+        return batch.fut_valid if decoded is None else batch.fut_valid & decoded[:, None]
+
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None
-        decoded = out.aux.get("decoded")
-        mask = batch.fut_valid if decoded is None else batch.fut_valid & decoded[:, None]
-        nll = masked_mean_nll(out.gaussian, batch.fut, mask)
+        nll = masked_mean_nll(out.gaussian, batch.fut, self.loss_mask(batch, out))
         return {"loss": nll, "nll": nll.detach()}
 
 

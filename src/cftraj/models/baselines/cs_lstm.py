@@ -39,7 +39,6 @@ from cftraj.data.batch import SceneBatch
 from cftraj.errors import CftrajError
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
-from cftraj.models.baselines.conv_pooling import occupied_variant
 from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import last_heading
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
@@ -168,8 +167,6 @@ class CSLSTM(SocialLSTM):
 
     def __init__(self, config: CSLSTMConfig, context: ModelContext) -> None:
         super().__init__(config, context)
-        # The same pooling and weights, computed faster (see its module).
-        self.pool = occupied_variant(self.pool)
         if config.use_maneuvers:
             self.lat_head = nn.Linear(self.context_dim, LAT_CLASSES)
             self.lon_head = nn.Linear(self.context_dim, LON_CLASSES)
@@ -222,34 +219,15 @@ class CSLSTM(SocialLSTM):
             aux.update(
                 lat_logits=lat_logits, lon_logits=lon_logits, lat_maneuver=lat, lon_maneuver=lon
             )
-        n_fut = batch.fut.shape[1]
-        decoded = self._train_rows(batch) if self.training else None
-        if decoded is not None:
-            (rows,) = decoded.nonzero(as_tuple=True)
-            part = self.decode_local(decoder_in[rows], n_fut)
-            # Rows not decoded stand still with unit sigmas; the loss masks them out.
-            rel = part.new_tensor([0.0, 0.0, 1.0, 1.0, 0.0]).expand(batch.num_rows, n_fut, 5)
-            rel = rel.index_copy(0, rows, part)
-            aux["decoded"] = decoded
-        else:
-            rel = self.decode_local(decoder_in, n_fut)
-        gaussian = self.to_scene(batch, rel)
-        return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
-
-    def _train_rows(self, batch: SceneBatch) -> Tensor | None:
-        """``(N,)`` bool rows trained on, or None for all of them."""
-        if self.config.train_rows == "focal":
-            return batch.focal
-        if self.config.train_rows == "ego":
-            ego = torch.zeros_like(batch.focal)
-            ego[batch.window_ptr[:-1]] = True
-            return ego
-        return None
+        # The family's decoding of the trained rows only (placeholders elsewhere).
+        rows = self.loss_rows(batch) if self.training else None
+        out = self.decode(batch, decoder_in if rows is None else decoder_in[rows], rows)
+        out.aux.update(aux)
+        return out
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None
-        rows = out.aux.get("decoded")
-        mask = batch.fut_valid if rows is None else batch.fut_valid & rows[:, None]
+        mask = self.loss_mask(batch, out)
         nll = masked_mean_nll(out.gaussian, batch.fut, mask)
         losses = {"nll": nll.detach()}
         total = nll
@@ -260,8 +238,10 @@ class CSLSTM(SocialLSTM):
             losses["mse"] = mse.detach()
         if self.config.use_maneuvers:
             lat_t, lon_t = self.maneuver_targets(batch)
-            if rows is not None:
-                lat_t, lon_t = torch.where(rows, lat_t, -1), torch.where(rows, lon_t, -1)
+            decoded = out.aux.get("decoded")
+            if decoded is not None:
+                lat_t = torch.where(decoded, lat_t, -1)
+                lon_t = torch.where(decoded, lon_t, -1)
             ce = _masked_ce(out.aux["lat_logits"], lat_t) + _masked_ce(out.aux["lon_logits"], lon_t)
             total = nll + self.config.maneuver_weight * ce
             losses["maneuver_ce"] = ce.detach()

@@ -34,7 +34,6 @@ from cftraj.data.batch import SceneBatch
 from cftraj.losses.gmm import kl_diag_gaussians
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
-from cftraj.models.baselines.conv_pooling import occupied_variant
 from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import (
     HistoryEncoder,
@@ -93,8 +92,6 @@ class VAE(SocialLSTM):
 
     def __init__(self, config: VAEConfig, context: ModelContext) -> None:
         super().__init__(config, context)
-        # The same pooling and weights, computed faster (see its module).
-        self.pool = occupied_variant(self.pool)
         self.future_encoder = HistoryEncoder(3, config.embed_dim, config.future_dim)
         self.posterior = nn.Linear(self.context_dim + config.future_dim, 2 * config.z_dim)
         if config.prior == "learned":
