@@ -10,11 +10,14 @@ from cftraj.losses.gmm import (
     mixture_nll,
     pairwise_kl,
 )
+from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error
 
 __all__ = [
     "diag_gaussian_log_prob",
     "gmm_kl_upper_bound",
     "kl_diag_gaussians",
+    "masked_mean_distance",
+    "masked_mean_sq_error",
     "mixture_log_prob",
     "mixture_nll",
     "pairwise_kl",

@@ -72,6 +72,7 @@ class CFLSTMConfig(SocialLSTMConfig):
     cpm_input: Literal["context", "social"] = "context"
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.n_components < 1 or self.latent_dim < 1 or self.kl_iters < 0:
             raise ValueError("n_components and latent_dim must be >= 1, kl_iters >= 0")
         if self.l1_weight < 0:

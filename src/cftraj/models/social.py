@@ -19,6 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
+from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.components import (
     GridPairs,
@@ -66,6 +67,11 @@ class SocialLSTMConfig:
             or AVX-512 BF16) while the Gaussian head, the positions and the losses stay
             in float32: a bfloat16 mean would be off by up to 0.4 % of its value, half
             a metre at highway distances.
+        mse_weight: weight of the means' squared error added to the NLL (its
+            minimiser is the conditional mean; the reference CS-LSTM pretrains on it).
+        ade_weight: weight of the means' mean Euclidean distance (the ADE as a loss)
+            added to the NLL; its minimiser is the spatial median, the point the ADE
+            rewards, which stays nearer the common case when a few agents stop or turn.
     """
 
     embed_dim: int = 32
@@ -79,6 +85,14 @@ class SocialLSTMConfig:
     pos_scale: float | None = None
     train_rows: Literal["all", "focal", "ego"] = "all"
     precision: Literal["fp32", "bf16"] = "fp32"
+    mse_weight: float = 0.0
+    ade_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        if min(self.mse_weight, self.ade_weight) < 0:
+            raise ValueError(
+                f"mse_weight and ade_weight must be >= 0, got {self.mse_weight}, {self.ade_weight}"
+            )
 
 
 class SocialLSTM(LearnedPredictor):
@@ -197,9 +211,31 @@ class SocialLSTM(LearnedPredictor):
         return batch.fut_valid if decoded is None else batch.fut_valid & decoded[:, None]
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
-        assert out.gaussian is not None
-        nll = masked_mean_nll(out.gaussian, batch.fut, self.loss_mask(batch, out))
-        return {"loss": nll, "nll": nll.detach()}
+        """The NLL of the decoded rows, plus the point losses ``mse_weight`` and
+        ``ade_weight`` ask for."""
+        assert out.gaussian is not None and out.mean is not None
+        mask = self.loss_mask(batch, out)
+        nll = masked_mean_nll(out.gaussian, batch.fut, mask)
+        losses = {"nll": nll.detach()}
+        losses["loss"] = nll + self.point_losses(out.mean, batch.fut, mask, losses)
+        return losses
+
+    def point_losses(
+        self, mean: Tensor, fut: Tensor, mask: Tensor, log: dict[str, Tensor]
+    ) -> Tensor | float:
+        """``mse_weight · MSE + ade_weight · ADE`` of the means over ``mask`` (0 if both
+        weights are 0); the unweighted terms are added to ``log``, detached, as
+        ``mse`` and ``dist`` (not ``ade``: ``val_ade`` is the validation metric)."""
+        total: Tensor | float = 0.0
+        for key, weight, fn in (
+            ("mse", self.config.mse_weight, masked_mean_sq_error),
+            ("dist", self.config.ade_weight, masked_mean_distance),
+        ):
+            if weight > 0:
+                term = fn(mean, fut, mask)
+                total = total + weight * term
+                log[key] = term.detach()
+        return total
 
 
 def cv_offsets(batch: SceneBatch, n_fut: int) -> Tensor:

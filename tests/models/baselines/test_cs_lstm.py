@@ -117,8 +117,9 @@ def test_train_rows_decodes_and_scores_only_those_rows(rows: str) -> None:
 def test_trains_on_toy_with_maneuvers_and_round_trips(
     toy_dataset: DatasetInfo, tmp_path: Path
 ) -> None:
-    cfg = {"use_maneuvers": True, "hidden_dim": 32, "decoder_dim": 32}
-    run = short_run("cs-lstm", tmp_path, cfg)
+    # The point losses log as train_/val_mse and _dist beside the val_ade metric.
+    cfg = {"use_maneuvers": True, "hidden_dim": 32, "decoder_dim": 32, "ade_weight": 1.0}
+    run = short_run("cs-lstm", tmp_path, {**cfg, "mse_weight": 0.1})
     losses = val_losses(run)
     assert len(losses) == 3 and losses[-1] < losses[0]
     assert_round_trip(run, toy_batch(toy_dataset, tmp_path), tmp_path)
@@ -141,18 +142,6 @@ def test_occupied_conv_pooling_equals_social_conv_pooling() -> None:
     for a, b in zip(grads_got, grads_want, strict=True):
         torch.testing.assert_close(a, b)
     assert isinstance(build_model("cs-lstm", {}, CTX).pool, OccupiedSocialConvPooling)
-
-
-def test_mse_weight_adds_the_means_squared_error() -> None:
-    torch.manual_seed(0)
-    model = build_model("cs-lstm", {"mse_weight": 0.5}, CTX)
-    batch = random_batch(4, [3, 2])
-    out = model(batch)
-    losses = model.loss(batch, out)
-    assert out.mean is not None
-    sq = (out.mean - batch.fut).square().sum(-1)[batch.fut_valid].mean()
-    torch.testing.assert_close(losses["mse"], sq)
-    torch.testing.assert_close(losses["loss"], losses["nll"] + 0.5 * sq)
 
 
 @pytest.mark.parametrize(

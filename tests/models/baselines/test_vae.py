@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 
 from cftraj.data.registry import DatasetInfo
-from cftraj.models.baselines.objectives import masked_mean_sq_error
+from cftraj.losses.point import masked_mean_sq_error
 from cftraj.models.baselines.vae import VAE
 from cftraj.models.learned import ModelContext, build_model
 from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses

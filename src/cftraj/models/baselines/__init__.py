@@ -14,5 +14,5 @@ One module per model, each registered by name for ``cftraj train NAME``:
 V-LSTM (``v-lstm``) lives with the family it ablates, in :mod:`cftraj.models.social`.
 :mod:`.augment` holds the random-rotation augmentation they share,
 :mod:`.conv_pooling` a faster computation of CS-LSTM's pooling (same weights and
-output) and :mod:`.objectives` the squared-error loss.
+output).
 """

@@ -37,9 +37,7 @@ from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
 from cftraj.errors import CftrajError
-from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
-from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import last_heading
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
 from cftraj.models.social import SocialLSTM, SocialLSTMConfig
@@ -78,9 +76,6 @@ class CSLSTMConfig(SocialLSTMConfig):
             :func:`maneuvers_from_trajectory`) or ``auto`` (extras where present and
             known, the trajectory elsewhere).
         maneuver_weight: weight of the maneuver cross-entropy against the NLL.
-        mse_weight: weight of the means' squared error added to the NLL (0: the
-            paper's NLL alone; the reference implementation pretrains on the squared
-            error alone before switching to the NLL).
         lane_change_m: lateral displacement (metres, across the last heading) by the
             end of the future that counts as a left/right maneuver when labels are
             derived from the trajectory (about half a lane).
@@ -97,21 +92,15 @@ class CSLSTMConfig(SocialLSTMConfig):
     use_maneuvers: bool = False
     maneuver_labels: Literal["auto", "extras", "trajectory"] = "auto"
     maneuver_weight: float = 1.0
-    mse_weight: float = 0.0
     lane_change_m: float = 1.8
     brake_ratio: float = 0.8
     train_rows: Literal["all", "focal", "ego"] = "all"
     augment_rotation: bool = False
 
     def __post_init__(self) -> None:
-        if (
-            min(self.maneuver_weight, self.mse_weight) < 0
-            or not self.lane_change_m > 0
-            or not self.brake_ratio > 0
-        ):
-            raise ValueError(
-                "maneuver_weight and mse_weight must be >= 0, lane_change_m and brake_ratio > 0"
-            )
+        super().__post_init__()
+        if self.maneuver_weight < 0 or not self.lane_change_m > 0 or not self.brake_ratio > 0:
+            raise ValueError("maneuver_weight must be >= 0, lane_change_m and brake_ratio > 0")
 
 
 def maneuvers_from_trajectory(
@@ -226,16 +215,8 @@ class CSLSTM(SocialLSTM):
         return out
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
-        assert out.gaussian is not None
-        mask = self.loss_mask(batch, out)
-        nll = masked_mean_nll(out.gaussian, batch.fut, mask)
-        losses = {"nll": nll.detach()}
-        total = nll
-        if self.config.mse_weight > 0:
-            assert out.mean is not None
-            mse = masked_mean_sq_error(out.mean, batch.fut, mask)
-            total = total + self.config.mse_weight * mse
-            losses["mse"] = mse.detach()
+        """The family's loss (NLL and point losses) plus the maneuver cross-entropy."""
+        losses = super().loss(batch, out)
         if self.config.use_maneuvers:
             lat_t, lon_t = self.maneuver_targets(batch)
             decoded = out.aux.get("decoded")
@@ -243,9 +224,8 @@ class CSLSTM(SocialLSTM):
                 lat_t = torch.where(decoded, lat_t, -1)
                 lon_t = torch.where(decoded, lon_t, -1)
             ce = _masked_ce(out.aux["lat_logits"], lat_t) + _masked_ce(out.aux["lon_logits"], lon_t)
-            total = nll + self.config.maneuver_weight * ce
+            losses["loss"] = losses["loss"] + self.config.maneuver_weight * ce
             losses["maneuver_ce"] = ce.detach()
-        losses["loss"] = total
         return losses
 
 

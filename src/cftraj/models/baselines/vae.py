@@ -32,9 +32,9 @@ from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
 from cftraj.losses.gmm import kl_diag_gaussians
+from cftraj.losses.point import masked_mean_sq_error
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
-from cftraj.models.baselines.objectives import masked_mean_sq_error
 from cftraj.models.components import (
     HistoryEncoder,
     LSTMDecoder,
@@ -74,6 +74,7 @@ class VAEConfig(SocialLSTMConfig):
     eval_seed: int = 0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.z_dim < 1 or self.future_dim < 1 or self.eval_samples < 1 or self.beta < 0:
             raise ValueError("z_dim, future_dim, eval_samples must be >= 1 and beta >= 0")
 
@@ -163,6 +164,7 @@ class VAE(SocialLSTM):
         else:
             recon = masked_mean_sq_error(out.mean, batch.fut, mask)
         losses = {"recon": recon.detach()}
+        recon = recon + self.point_losses(out.mean, batch.fut, mask, losses)
         if "mu_q" in out.aux:
             kl = kl_diag_gaussians(
                 out.aux["mu_q"], out.aux["var_q"], out.aux["mu_p"], out.aux["var_p"]

@@ -1,0 +1,82 @@
+"""Point losses on predicted means against numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from cftraj.config import ConfigError
+from cftraj.losses import masked_mean_distance, masked_mean_sq_error
+from cftraj.models.learned import ModelContext, build_model
+from tests.models.components._batches import random_batch
+
+
+def _case() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    gen = torch.Generator().manual_seed(0)
+    pred = torch.randn(5, 4, 2, generator=gen)
+    gt = torch.randn(5, 4, 2, generator=gen)
+    mask = torch.rand(5, 4, generator=gen) > 0.3
+    return pred, gt, mask
+
+
+def test_mean_distance_and_squared_error_match_numpy() -> None:
+    pred, gt, mask = _case()
+    p, g, m = pred.numpy(), gt.numpy(), mask.numpy()
+    d = np.sqrt(((p - g) ** 2).sum(-1))
+    assert masked_mean_distance(pred, gt, mask).item() == pytest.approx(d[m].mean(), rel=1e-6)
+    assert masked_mean_sq_error(pred, gt, mask).item() == pytest.approx((d**2)[m].mean(), rel=1e-6)
+
+
+def test_mean_distance_hand_worked_and_empty_mask() -> None:
+    pred = torch.tensor([[[3.0, 4.0], [0.0, 0.0]]])
+    gt = torch.zeros(1, 2, 2)
+    both = torch.tensor([[True, True]])
+    assert masked_mean_distance(pred, gt, both).item() == pytest.approx(2.5)
+    assert masked_mean_distance(pred, gt, torch.zeros(1, 2, dtype=torch.bool)).item() == 0.0
+
+
+def test_mean_distance_gradient_is_finite_at_zero_distance_and_outside_the_mask() -> None:
+    pred = torch.tensor([[[1.0, 1.0], [5.0, float("inf")]]], requires_grad=True)
+    gt = torch.tensor([[[1.0, 1.0], [0.0, 0.0]]])
+    mask = torch.tensor([[True, False]])
+    loss = masked_mean_distance(pred, gt, mask)
+    (grad,) = torch.autograd.grad(loss, pred)
+    assert loss.item() == 0.0
+    assert torch.equal(grad, torch.zeros_like(grad))
+
+
+CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0})
+
+
+@pytest.mark.parametrize(
+    ("name", "cfg"),
+    [
+        ("v-lstm", {}),
+        ("s-lstm", {}),
+        ("cs-lstm", {}),
+        ("cs-lstm", {"use_maneuvers": True}),
+        ("cf-lstm", {"hidden_dim": 16, "matching": "none"}),
+    ],
+)
+def test_family_adds_weighted_point_losses_to_its_loss(name: str, cfg: dict) -> None:
+    torch.manual_seed(0)
+    batch = random_batch(4, [3, 2])
+    plain = build_model(name, cfg, CTX)
+    weighted = build_model(name, {**cfg, "mse_weight": 0.5, "ade_weight": 2.0}, CTX)
+    weighted.load_state_dict(plain.state_dict())
+    base = plain.loss(batch, plain(batch))
+    out = weighted(batch)
+    losses = weighted.loss(batch, out)
+    assert out.mean is not None
+    dist = (out.mean - batch.fut).norm(dim=-1)[batch.fut_valid]
+    torch.testing.assert_close(losses["dist"], dist.mean())
+    torch.testing.assert_close(losses["mse"], dist.square().mean())
+    torch.testing.assert_close(
+        losses["loss"], base["loss"] + 0.5 * dist.square().mean() + 2.0 * dist.mean()
+    )
+
+
+def test_negative_point_weights_are_refused() -> None:
+    with pytest.raises(ConfigError, match="ade_weight must be >= 0"):
+        build_model("v-lstm", {"ade_weight": -1.0}, CTX)
