@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from cftraj.bench.report import aggregate, markdown_table, report_tables
 from cftraj.bench.runner import Benchmark, Budget, with_averages, write_report
 from cftraj.data.registry import DatasetInfo
@@ -99,3 +101,27 @@ def test_ngsim_average_leaves_out_the_pooled_split() -> None:
     avg = [e for e in with_averages(entries) if e["split"] == "average"]
     assert len(avg) == 1
     assert avg[0]["metrics"]["ade"] == 3.0 and avg[0]["n_trajectories"] == 30
+
+
+def test_ablation_labels_known_and_free_form() -> None:
+    from cftraj.bench.runner import ABLATIONS
+    from cftraj.commands.benchmark import _ablations
+    from cftraj.errors import CftrajError
+
+    assert _ablations("all", ABLATIONS) == ABLATIONS and _ablations("none", ABLATIONS) == ()
+    known, weighted, both = _ablations(
+        "matching=none, l1_weight=0.1, l1_weight=1+teacher.n_components=8", ABLATIONS
+    )
+    assert known.label == "cf-lstm matching=none" and not known.needs_teacher
+    assert weighted.label == "cf-lstm l1_weight=0.1" and weighted.needs_teacher
+    assert weighted.model_overrides == {"l1_weight": 0.1} and weighted.teacher_overrides == {}
+    assert both.model_overrides == {"l1_weight": 1} and both.teacher_overrides == {
+        "n_components": 8
+    }
+    assert weighted.slug != both.slug
+    with pytest.raises(CftrajError, match="unknown ablation 'bogus'"):
+        _ablations("bogus", ABLATIONS)
+    with pytest.raises(CftrajError, match="l1_wieght"):
+        _ablations("l1_wieght=0.1", ABLATIONS)
+    with pytest.raises(CftrajError, match="l1_weight"):
+        _ablations("l1_weight=-1", ABLATIONS)

@@ -49,7 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--ablations",
         default="all",
         help="CF-LSTM ablation variants: all (default), none, or a comma-separated list of "
-        "labels such as 'matching=none,pooling=social'",
+        "labels such as 'matching=none,pooling=social'; other KEY=VALUE labels (joined "
+        "by '+', teacher.KEY for the teacher) are new variants, e.g. 'l1_weight=0.1'",
     )
     p.add_argument(
         "--max-epochs", type=int, default=10, help="epochs per learned model (default 10)"
@@ -112,8 +113,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _ablations(text: str, known):  # noqa: ANN001, ANN202
-    """``all``, ``none`` or labels like ``matching=none`` (the part after 'cf-lstm ')."""
+    """``all``, ``none`` or labels like ``matching=none`` (the part after 'cf-lstm ').
+
+    A label that is not one of the known ablations but reads ``KEY=VALUE`` (several
+    joined by ``+``) is a CF-LSTM variant with those model overrides, or teacher ones
+    for ``teacher.KEY``: ``l1_weight=0.1`` or ``l1_weight=1+teacher.n_components=8``.
+    Keys and values are checked against the configs before anything runs.
+    """
+    from cftraj.bench.runner import Variant
+    from cftraj.config import from_dict, merge, parse_overrides
     from cftraj.errors import CftrajError
+    from cftraj.models.learned import model_class
+    from cftraj.train.run import default_config
 
     if text == "all":
         return known
@@ -121,7 +132,20 @@ def _ablations(text: str, known):  # noqa: ANN001, ANN202
         return ()
     by_label = {v.label.removeprefix("cf-lstm "): v for v in known}
     wanted = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in wanted if t not in by_label]
-    if bad:
-        raise CftrajError(f"unknown ablation(s) {bad}; known: {', '.join(by_label)}")
-    return [by_label[t] for t in wanted]
+    out = []
+    for t in wanted:
+        if t in by_label:
+            out.append(by_label[t])
+            continue
+        if "=" not in t:
+            raise CftrajError(
+                f"unknown ablation {t!r}; known: {', '.join(by_label)}, or KEY=VALUE "
+                "overrides of cf-lstm's model config (teacher.KEY=VALUE for its teacher)"
+            )
+        over = parse_overrides(t.split("+"))
+        teacher = over.pop("teacher", {})
+        for name, part in (("cf-lstm", over), ("teacher", teacher)):
+            cls = model_class(name).Config
+            from_dict(cls, merge(default_config(name).get("model", {}), part), f"ablation {t!r}")
+        out.append(Variant(f"cf-lstm {t}", "cf-lstm", over, teacher, ablation=True))
+    return out
