@@ -31,7 +31,7 @@ from pathlib import Path
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import average_results
 
-MODELS = ("s-gan", "cs-lstm", "s-lstm", "vae")
+MODELS = ("s-gan", "cs-lstm", "s-lstm", "v-lstm", "vae")
 
 
 def _run(cmd: list[str], log: Path, threads: int) -> tuple[int, float]:

@@ -16,9 +16,9 @@ compared with the reference:
 * ``train``: the exported weights (``model.safetensors``) byte for byte;
 * ``benchmark``: every entry of ``results.json`` without its timings.
 
-A kill can leave a temporary file (``.NAME.*.tmp``) that was being written; it is
-never taken for a result (results appear only by an atomic rename) and the script
-counts such leftovers separately.  A kill that lands after the command had already
+A kill can leave a temporary file (``.NAME.pidPID.*.tmp``) that was being written; it
+is never taken for a result (results appear only by an atomic rename), the command's
+next run in that folder deletes it, and the script counts any still there at the end.  A kill that lands after the command had already
 finished is not counted as a kill.  The summary line
 (runs, kills, resumes, mismatches) is what the README quotes; the exit status is 1 on
 any mismatch.

@@ -72,3 +72,33 @@ def test_unwritable_output_is_refused_before_simulating(tmp_path: Path) -> None:
         assert not (locked / "data").exists()
     finally:
         locked.chmod(0o700)
+
+
+def test_stale_temporaries_of_dead_writers_are_removed(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from cftraj.io import atomic_path, remove_stale_temporaries
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    dead_pid = int(dead.stdout)
+    (tmp_path / "runs").mkdir()
+    stale = tmp_path / "runs" / f".run-00001.parquet.pid{dead_pid}.ab_c9xyz.tmp"
+    stale.write_bytes(b"half")
+    live = tmp_path / f".manifest.json.pid{os.getppid()}.q1w2e3r4.tmp"  # a live writer
+    live.write_bytes(b"busy")
+    unrelated = tmp_path / ".notes.tmp"
+    unrelated.write_bytes(b"mine")
+    with atomic_path(tmp_path / "result.json") as mine:  # this process's own
+        mine.write_text("{}")
+        assert remove_stale_temporaries(tmp_path) == [stale]
+        assert mine.exists()
+    assert not stale.exists() and live.exists() and unrelated.exists()
+    assert (tmp_path / "result.json").read_text() == "{}"
+    assert remove_stale_temporaries(tmp_path / "missing") == []

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -23,7 +24,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     onto ``path``, on any error it is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # The writer's process id is in the name so that a later run can tell a file left
+    # by a killed writer from one being written right now (remove_stale_temporaries).
+    prefix = f".{path.name}.pid{os.getpid()}."
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -33,6 +37,38 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+_TEMPORARY = re.compile(r"^\..+\.pid(\d+)\.[^.]*\.tmp$")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Delete the temporary files :func:`atomic_path` left under ``folder`` (at any
+    depth) when their writer was killed, and return them.  A file whose writer is
+    still running, and any file not named by :func:`atomic_path`, is left alone."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for p in folder.rglob(".*.tmp"):
+        m = _TEMPORARY.match(p.name)
+        if m is None or not p.is_file():
+            continue
+        pid = int(m.group(1))
+        if pid != os.getpid() and not _alive(pid):
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
 
 
 def write_json_atomic(path: str | Path, data: Any) -> None:

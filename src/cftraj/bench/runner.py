@@ -21,7 +21,7 @@ from typing import Any
 from cftraj.data.registry import DATASETS, DatasetInfo, get_dataset
 from cftraj.errors import CftrajError
 from cftraj.evaluate import average_results, evaluate_windows
-from cftraj.io import check_writable, write_json_atomic
+from cftraj.io import check_writable, remove_stale_temporaries, write_json_atomic
 
 #: Models of the main comparison, in table order.
 DEFAULT_MODELS: tuple[str, ...] = ("cv", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae", "cf-lstm")
@@ -141,6 +141,7 @@ class Benchmark:
         todo = [u for u in plan if not self.unit_path(u[0], u[1], u[3]).is_file()]
         need = RUN_DIR_BYTES * sum(u[0].model != "cv" for u in todo)
         check_writable(self.out / "results.json", need, f"{len(todo)} pending units")
+        remove_stale_temporaries(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         entries: list[dict[str, Any]] = []
         for i, (v, train_split, eval_splits, seed) in enumerate(plan):

@@ -52,7 +52,7 @@ BYTES_PER_CLIP = 40_000
 
 
 def run(args: argparse.Namespace) -> int:
-    from cftraj.io import check_writable
+    from cftraj.io import check_writable, remove_stale_temporaries
     from cftraj.sim.generate import (
         default_workers,
         generate_dataset,
@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     todo = pending_runs(args.out, args.clips, scenarios, args.seed, shard)
     need = BYTES_PER_CLIP * sum(p.n_clips for p in todo)
     check_writable(args.out / "manifest.json", need, f"simulating {len(todo)} runs")
+    remove_stale_temporaries(args.out)
     with progress_bar(f"simulating {len(todo)} runs", total=len(todo)) as advance:
         result = generate_dataset(
             args.out,

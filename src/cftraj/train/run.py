@@ -35,7 +35,7 @@ from cftraj.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from cftraj.data.registry import get_dataset
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
-from cftraj.io import atomic_path, check_writable, write_json_atomic
+from cftraj.io import atomic_path, check_writable, remove_stale_temporaries, write_json_atomic
 from cftraj.models.learned import (
     WEIGHTS_FILE,
     LearnedModel,
@@ -183,6 +183,7 @@ def train(
             f"unknown split {split!r} for {dataset}; choose from {', '.join(allowed)}"
         )
     check_writable(out / "config.yaml", RUN_DIR_BYTES, "a training run")
+    remove_stale_temporaries(out)
     cfg = effective_config(model_name, config_file, overrides)
     run_cfg = {
         "model": model_name,
