@@ -24,6 +24,7 @@ from cftraj.models.learned import (
     save_model,
 )
 from cftraj.train.run import train
+from tests._logs import logged
 
 D, M_Q = 8, 3
 
@@ -90,13 +91,6 @@ def overrides(**model: object) -> dict:
     }
 
 
-def l1_per_epoch(run: Path) -> list[float]:
-    import csv
-
-    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
-        return [float(r["val_l1"]) for r in csv.DictReader(fh) if r.get("val_l1")]
-
-
 def test_gmm_matching_trains_and_export_excludes_teacher(
     tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: Path
 ) -> None:
@@ -109,7 +103,7 @@ def test_gmm_matching_trains_and_export_excludes_teacher(
         teacher=teacher_dir,
         progress=False,
     )
-    l1 = l1_per_epoch(run)
+    l1 = logged(run, "val_l1")
     assert len(l1) == 3 and l1[-1] < l1[0]
     model = load_model(run)
     assert isinstance(model, CFLSTM)
@@ -130,7 +124,7 @@ def test_direct_matching(tmp_path: Path, toy_dataset: DatasetInfo, teacher_dir: 
         teacher=teacher_dir,
         progress=False,
     )
-    l1 = l1_per_epoch(run)
+    l1 = logged(run, "val_l1")
     assert l1[-1] < l1[0]
 
 

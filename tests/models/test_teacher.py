@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -36,6 +35,7 @@ from cftraj.models.teacher.vae import (
     kl_standard_normal,
 )
 from cftraj.train.run import train
+from tests._logs import logged
 from tests.conftest import toy_windows
 from tests.models.components._batches import batch_from_rows
 
@@ -389,11 +389,6 @@ def test_fit_global_replaces_the_buffers(toy_ws) -> None:
 # -- training through the one trainer -------------------------------------------------------
 
 
-def _epochs(run: Path, key: str) -> list[float]:
-    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
-        return [float(r[key]) for r in csv.DictReader(fh) if r.get(key)]
-
-
 def test_training_lowers_recon_and_gmm_nll(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
     run = train(
         "teacher",
@@ -403,7 +398,7 @@ def test_training_lowers_recon_and_gmm_nll(tmp_path: Path, toy_dataset: DatasetI
         overrides={"model": SMALL, "train": {"max_epochs": 4, "lr": 3e-3, "batch_size": 16}},
         progress=False,
     )
-    recon, nll = _epochs(run, "val_recon"), _epochs(run, "val_gmm_nll")
+    recon, nll = logged(run, "val_recon"), logged(run, "val_gmm_nll")
     assert len(recon) == 4 and recon[-1] < recon[0] and nll[-1] < nll[0]
     loaded = load_model(run)
     assert isinstance(loaded, Teacher) and int(loaded.global_gmm.steps) > 0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import subprocess
 import sys
 import warnings
@@ -15,6 +14,7 @@ from cftraj.data.registry import DatasetInfo
 from cftraj.models.learned import load_model
 from cftraj.train.module import EpochSeededSampler, LitModel, ShardSampler, WindowDataModule
 from cftraj.train.run import safe_load_checkpoint
+from tests._logs import metric_rows
 
 LAUNCH = Path(__file__).with_name("_ddp_launch.py")
 
@@ -36,11 +36,6 @@ def test_epoch_sampler_splits_one_permutation_evenly() -> None:
         EpochSeededSampler(4, 0, rank=2, world=2)
 
 
-def _rows(run: Path) -> list[dict[str, str]]:
-    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
-        return list(csv.DictReader(fh))
-
-
 @pytest.mark.slow
 def test_two_processes_metrics_agree_with_one(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
     run = tmp_path / "ddp"
@@ -50,7 +45,7 @@ def test_two_processes_metrics_agree_with_one(tmp_path: Path, toy_dataset: Datas
     argv += ["--accelerator", "cpu", "--devices", "2", "--strategy", "ddp"]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = _rows(run)
+    rows = metric_rows(run)
     val = [r for r in rows if r.get("val_ade")]
     assert [int(r["epoch"]) for r in val] == [0, 1]
     # Each process trained on half of the windows: half the steps of one process.

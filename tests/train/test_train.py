@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -17,11 +16,7 @@ from cftraj.errors import CftrajError
 from cftraj.evaluate import evaluate_windows
 from cftraj.models.learned import build_model, load_predictor
 from cftraj.train.run import effective_config, train
-
-
-def val_losses(run: Path) -> list[float]:
-    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
-        return [float(r["val_loss"]) for r in csv.DictReader(fh) if r.get("val_loss")]
+from tests._logs import val_losses
 
 
 def test_vlstm_trains_exports_and_reloads(tmp_path: Path, toy_dataset: DatasetInfo) -> None:

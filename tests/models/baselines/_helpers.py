@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 from typing import Any
 
@@ -13,11 +12,6 @@ from cftraj.data.batch import SceneBatch, collate_windows
 from cftraj.data.registry import DatasetInfo
 from cftraj.models.learned import LearnedPredictor, load_predictor, save_model
 from cftraj.train.run import train
-
-
-def val_losses(run: Path) -> list[float]:
-    with open(sorted((run / "logs").glob("version_*/metrics.csv"))[-1]) as fh:
-        return [float(r["val_loss"]) for r in csv.DictReader(fh) if r.get("val_loss")]
 
 
 def short_run(

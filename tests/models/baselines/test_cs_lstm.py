@@ -14,7 +14,8 @@ from cftraj.models.baselines.conv_pooling import OccupiedSocialConvPooling
 from cftraj.models.baselines.cs_lstm import CSLSTM, maneuvers_from_trajectory
 from cftraj.models.components import GridSpec, SocialConvPooling, grid_pairs
 from cftraj.models.learned import ModelContext, build_model
-from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses
+from tests._logs import val_losses
+from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import batch_from_rows, random_batch
 
 CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0})

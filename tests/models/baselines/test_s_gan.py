@@ -19,7 +19,8 @@ from cftraj.models.baselines.s_gan import (
     window_pairs,
 )
 from cftraj.models.learned import ModelContext, build_model
-from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses
+from tests._logs import val_losses
+from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
 CTX = ModelContext(

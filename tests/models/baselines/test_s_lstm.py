@@ -11,7 +11,8 @@ from cftraj.config import ConfigError
 from cftraj.data.registry import DatasetInfo
 from cftraj.models.components import SocialPooling
 from cftraj.models.learned import ModelContext, build_model
-from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses
+from tests._logs import val_losses
+from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
 GRID = {"kind": "metric", "n_lon": 4, "n_lat": 4, "cell_size": 2.0}

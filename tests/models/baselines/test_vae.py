@@ -11,7 +11,8 @@ from cftraj.data.registry import DatasetInfo
 from cftraj.losses.point import masked_mean_sq_error
 from cftraj.models.baselines.vae import VAE
 from cftraj.models.learned import ModelContext, build_model
-from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch, val_losses
+from tests._logs import val_losses
+from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
 CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
