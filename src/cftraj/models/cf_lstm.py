@@ -103,6 +103,10 @@ class CFLSTM(SocialLSTM):
     """The student (see the module docstring)."""
 
     Config = CFLSTMConfig
+    #: Checkpoints and early stopping follow the validation trajectory NLL (L2), as for
+    #: ``matching: none``: L1 is a training signal, and selecting on L2 + L1 would pick
+    #: epochs by a different criterion for each matching variant.
+    monitor = "nll"
 
     def __init__(self, config: CFLSTMConfig, context: ModelContext) -> None:
         super().__init__(config, context)

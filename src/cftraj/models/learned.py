@@ -77,6 +77,9 @@ class LearnedModel(nn.Module):
     name: ClassVar[str] = ""
     #: True for models trained with two optimizers in alternation (GANs).
     adversarial: ClassVar[bool] = False
+    #: The key of :meth:`loss` whose validation value picks the best checkpoint and
+    #: stops training early (logged as ``val_<key>``).
+    monitor: ClassVar[str] = "loss"
 
     def __init__(self, config: Any, context: ModelContext) -> None:
         super().__init__()

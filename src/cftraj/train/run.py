@@ -222,8 +222,9 @@ def train(
         tmp.write_text(yaml.safe_dump(run_cfg, sort_keys=False))
     lit = LitModel(model, lr=tc.lr, weight_decay=tc.weight_decay)
     ckpt_dir = out / "checkpoints"
+    monitor = f"val_{model.monitor}"
     checkpoint = ModelCheckpoint(
-        dirpath=ckpt_dir, filename="best", monitor="val_loss", mode="min", save_last=True
+        dirpath=ckpt_dir, filename="best", monitor=monitor, mode="min", save_last=True
     )
     trainer = pl.Trainer(
         max_epochs=tc.max_epochs,
@@ -234,7 +235,7 @@ def train(
         # WindowDataModule shares the windows out by rank itself (see its samplers).
         use_distributed_sampler=False,
         callbacks=[
-            EarlyStopping(monitor="val_loss", patience=tc.patience, mode="min"),
+            EarlyStopping(monitor=monitor, patience=tc.patience, mode="min"),
             checkpoint,
             EpochSeed(tc.seed),
         ],
@@ -271,6 +272,7 @@ def train(
         "versions": versions(),
         "seed": tc.seed,
         "data_fingerprint": fingerprint(train_ws, val_ws),
+        "monitor": monitor,
         "best_val_loss": None if best_score is None else float(best_score),
         "epochs": int(trainer.current_epoch),
     }
