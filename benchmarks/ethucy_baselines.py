@@ -30,6 +30,7 @@ from pathlib import Path
 
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import average_results
+from cftraj.io import atomic_path, write_json_atomic
 
 MODELS = ("s-gan", "cs-lstm", "s-lstm", "v-lstm", "vae")
 
@@ -69,7 +70,7 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
         rc, timing["eval_s"] = _run(cmd, log, args.threads)
         if rc != 0:
             return {"model": model, "scene": scene, "error": f"evaluate exit {rc}, see {log}"}
-        (run / "timing.json").write_text(json.dumps(timing) + "\n")
+        write_json_atomic(run / "timing.json", timing)
     entry = json.loads(result.read_text())
     timing_file = run / "timing.json"
     entry["timing"] = json.loads(timing_file.read_text()) if timing_file.is_file() else timing
@@ -152,10 +153,11 @@ def main() -> None:
             items.append(avg)
     cv = cv_results(args)
     table = summarise(entries, cv, args.scenes)
-    (args.out / "summary.md").write_text(table)
+    with atomic_path(args.out / "summary.md") as tmp:
+        tmp.write_text(table)
     summary = {"models": entries, "cv": cv, "wall_s": wall,
                "cpu_s": cpu.ru_utime + cpu.ru_stime, "argv": sys.argv}  # fmt: skip
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json_atomic(args.out / "summary.json", summary)
     print(table)
     print(f"wall {wall / 60:.1f} min, CPU (this call's processes) {summary['cpu_s'] / 60:.1f} min")
     sys.exit(1 if errors else 0)

@@ -18,9 +18,10 @@ compared with the reference:
 
 A kill can leave a temporary file (``.NAME.pidPID.*.tmp``) that was being written; it
 is never taken for a result (results appear only by an atomic rename), the command's
-next run in that folder deletes it, and the script counts any still there at the end.  A kill that lands after the command had already
-finished is not counted as a kill.  The summary line
-(runs, kills, resumes, mismatches) is what the README quotes; the exit status is 1 on
+next run in that folder deletes it, and the script counts any still there at the end.
+A kill that lands after the command had already finished is not counted as a kill.
+The summary line (runs, kills, resumes, mismatches) is what the README quotes; the
+exit status is 1 on
 any mismatch.
 
 The jobs are small (a 120-clip dataset, a synthetic NGSIM file of 600,000 rows, short
