@@ -21,8 +21,7 @@ is never taken for a result (results appear only by an atomic rename), the comma
 next run in that folder deletes it, and the script counts any still there at the end.
 A kill that lands after the command had already finished is not counted as a kill.
 The summary line (runs, kills, resumes, mismatches) is what the README quotes; the
-exit status is 1 on
-any mismatch.
+exit status is 1 on any mismatch.
 
 The jobs are small (a 120-clip dataset, a synthetic NGSIM file of 600,000 rows, short
 trainings) so the whole script takes several minutes on two cores.  Kills that land
