@@ -57,6 +57,7 @@ CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "c
         ("cs-lstm", {}),
         ("cs-lstm", {"use_maneuvers": True}),
         ("cf-lstm", {"hidden_dim": 16, "matching": "none"}),
+        ("vae", {}),
     ],
 )
 def test_family_adds_weighted_point_losses_to_its_loss(name: str, cfg: dict) -> None:
@@ -65,7 +66,9 @@ def test_family_adds_weighted_point_losses_to_its_loss(name: str, cfg: dict) -> 
     plain = build_model(name, cfg, CTX)
     weighted = build_model(name, {**cfg, "mse_weight": 0.5, "ade_weight": 2.0}, CTX)
     weighted.load_state_dict(plain.state_dict())
+    torch.manual_seed(1)  # the same posterior draw for the VAE in both passes
     base = plain.loss(batch, plain(batch))
+    torch.manual_seed(1)
     out = weighted(batch)
     losses = weighted.loss(batch, out)
     assert out.mean is not None
