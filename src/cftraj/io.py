@@ -44,11 +44,11 @@ _TEMPORARY = re.compile(r"^\..+\.pid(\d+)\.[^.]*\.tmp$")
 
 def _alive(pid: int) -> bool:
     try:
-        os.kill(pid, 0)
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
     except ProcessLookupError:
         return False
     except PermissionError:  # someone else's live process
-        return True
+        pass
     return True
 
 
@@ -64,8 +64,7 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
         m = _TEMPORARY.match(p.name)
         if m is None or not p.is_file():
             continue
-        pid = int(m.group(1))
-        if pid != os.getpid() and not _alive(pid):
+        if not _alive(int(m.group(1))):  # this process counts as alive too
             p.unlink(missing_ok=True)
             removed.append(p)
     return removed
