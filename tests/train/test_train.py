@@ -94,6 +94,24 @@ def test_resume_gives_the_uninterrupted_weights(tmp_path: Path, toy_dataset: Dat
         assert torch.equal(a, b), k
 
 
+def test_last_checkpoint_is_the_last_epoch(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
+    """A run resumes from its last epoch even when that epoch was not its best one."""
+    from unittest import mock
+
+    from cftraj.train.module import LitModel
+    from cftraj.train.run import safe_load_checkpoint
+
+    def rising(self, batch, batch_idx):  # noqa: ANN001, ANN202
+        self.log("val_loss", float(self.current_epoch), batch_size=1)  # epoch 0 is best
+
+    kw = {"overrides": {"train": {"max_epochs": 3, "batch_size": 16}}, "progress": False}
+    with mock.patch.object(LitModel, "validation_step", rising):
+        run = train("v-lstm", "toy", tmp_path, tmp_path / "run", **kw)
+    assert safe_load_checkpoint(run / "checkpoints" / "best.ckpt")["epoch"] == 0
+    assert safe_load_checkpoint(run / "checkpoints" / "last.ckpt")["epoch"] == 2
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["best.ckpt", "last.ckpt"]
+
+
 def test_config_errors(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
     with pytest.raises(ConfigError, match="unknown key 'lrr'; did you mean 'lr'"):
         effective_config("v-lstm", overrides={"train": {"lrr": 1.0}})

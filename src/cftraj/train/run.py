@@ -223,8 +223,12 @@ def train(
     lit = LitModel(model, lr=tc.lr, weight_decay=tc.weight_decay)
     ckpt_dir = out / "checkpoints"
     monitor = f"val_{model.monitor}"
-    checkpoint = ModelCheckpoint(
-        dirpath=ckpt_dir, filename="best", monitor=monitor, mode="min", save_last=True
+    checkpoint = ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor=monitor, mode="min")
+    # Since Lightning 2.6, save_last=True writes last.ckpt only when the best one is
+    # saved, so a run would resume from its best epoch, not its last: a second
+    # callback without a monitor overwrites last.ckpt after every validation instead.
+    latest = ModelCheckpoint(
+        dirpath=ckpt_dir, filename="last", monitor=None, enable_version_counter=False
     )
     trainer = pl.Trainer(
         max_epochs=tc.max_epochs,
@@ -237,6 +241,7 @@ def train(
         callbacks=[
             EarlyStopping(monitor=monitor, patience=tc.patience, mode="min"),
             checkpoint,
+            latest,
             EpochSeed(tc.seed),
         ],
         # A resumed run logs into a new version_N folder instead of overwriting.
