@@ -77,8 +77,9 @@ class LearnedModel(nn.Module):
     name: ClassVar[str] = ""
     #: True for models trained with two optimizers in alternation (GANs).
     adversarial: ClassVar[bool] = False
-    #: The key of :meth:`loss` whose validation value picks the best checkpoint and
-    #: stops training early (logged as ``val_<key>``).
+    #: The key of :meth:`loss` (or ``ade``/``fde``, the validation metrics of
+    #: predictors) whose validation value picks the best checkpoint and stops training
+    #: early (logged as ``val_<key>``).
     monitor: ClassVar[str] = "loss"
 
     def __init__(self, config: Any, context: ModelContext) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,7 +12,8 @@ from cftraj.data.registry import DatasetInfo
 from cftraj.losses.point import masked_mean_sq_error
 from cftraj.models.baselines.vae import VAE
 from cftraj.models.learned import ModelContext, build_model
-from tests._logs import val_losses
+from cftraj.train.run import safe_load_checkpoint
+from tests._logs import logged, val_losses
 from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
@@ -61,3 +63,8 @@ def test_trains_on_toy_and_round_trips(toy_dataset: DatasetInfo, tmp_path: Path)
     losses = val_losses(run)
     assert len(losses) == 3 and losses[-1] < losses[0]
     assert_round_trip(run, toy_batch(toy_dataset, tmp_path), tmp_path)
+    # The best checkpoint is the epoch of the lowest validation ADE.
+    assert json.loads((run / "run.json").read_text())["monitor"] == "val_ade"
+    ade = logged(run, "val_ade")
+    best = safe_load_checkpoint(run / "checkpoints" / "best.ckpt")["epoch"]
+    assert len(ade) == 3 and best == ade.index(min(ade))

@@ -18,6 +18,11 @@ from the posterior by reparameterisation; the reconstruction is the Gaussian NLL
 prior draws for ``samples`` (their means); it never reads the future, and neither
 does the validation loss, which is the reconstruction loss of that prediction.
 
+Checkpoints and early stopping follow the validation ADE of the prior-mean prediction,
+not that loss: the decoder learns its sigmas from posterior latents, so the NLL at the
+prior mean grows while its ADE improves (on ETH/UCY it rose tenfold in five epochs), and
+selecting on it kept the first epoch every time.
+
 This is the student without its teacher-matching term, so it isolates what a latent
 alone buys.
 """
@@ -90,6 +95,8 @@ class VAE(SocialLSTM):
 
     Config = VAEConfig
     config: VAEConfig
+    #: See the module docstring: the prior-mean NLL is no measure of progress.
+    monitor = "ade"
 
     def __init__(self, config: VAEConfig, context: ModelContext) -> None:
         super().__init__(config, context)
