@@ -10,7 +10,7 @@ from cftraj.losses.gmm import (
     mixture_nll,
     pairwise_kl,
 )
-from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error
+from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error, window_weights
 
 __all__ = [
     "diag_gaussian_log_prob",
@@ -21,4 +21,5 @@ __all__ = [
     "mixture_log_prob",
     "mixture_nll",
     "pairwise_kl",
+    "window_weights",
 ]

@@ -78,7 +78,7 @@ def bivariate_gaussian_nll(params: Tensor, target: Tensor) -> Tensor:
 
 
 def masked_nll_sum(
-    params: Tensor, target: Tensor, mask: Tensor | None = None
+    params: Tensor, target: Tensor, mask: Tensor | None = None, weight: Tensor | None = None
 ) -> tuple[Tensor, Tensor]:
     """Sum of :func:`bivariate_gaussian_nll` over valid elements, and how many there were.
 
@@ -86,9 +86,12 @@ def masked_nll_sum(
         params: ``(..., 5)`` Gaussian parameters as in :func:`bivariate_gaussian_nll`.
         target: ``(..., 2)`` true positions, metres.
         mask: ``(...)`` bool, ``True`` where ``target`` is valid; ``None`` means all valid.
+        weight: optional non-negative weights, one per leading index (``(N,)`` for
+            ``(N, F, 5)`` params): the sum and the count are then weighted sums.
 
     Returns:
-        ``total`` scalar (nats, dtype of ``params``) and ``count`` scalar int64.
+        ``total`` scalar (nats, dtype of ``params``) and ``count`` scalar (int64, or
+        the weighted count in ``params``' dtype).
     """
     _check_params(params, target)
     mask = mask_or_all("mask", mask, params.shape[:-1], params)
@@ -97,14 +100,19 @@ def masked_nll_sum(
     safe = params.new_tensor([0.0, 0.0, 1.0, 1.0, 0.0])
     params = torch.where(mask[..., None], params, safe)
     target = torch.where(mask[..., None], target, 0.0)
-    nll = bivariate_gaussian_nll(params, target)
-    return torch.where(mask, nll, 0.0).sum(), mask.sum()
+    nll = torch.where(mask, bivariate_gaussian_nll(params, target), 0.0)
+    if weight is None:
+        return nll.sum(), mask.sum()
+    w = weight.reshape(weight.shape + (1,) * (mask.ndim - weight.ndim)).to(nll.dtype)
+    return (nll * w).sum(), (mask * w).sum()
 
 
-def masked_mean_nll(params: Tensor, target: Tensor, mask: Tensor | None = None) -> Tensor:
-    """Mean of :func:`bivariate_gaussian_nll` over valid elements.
+def masked_mean_nll(
+    params: Tensor, target: Tensor, mask: Tensor | None = None, weight: Tensor | None = None
+) -> Tensor:
+    """(Weighted) mean of :func:`bivariate_gaussian_nll` over valid elements.
 
     Shapes as in :func:`masked_nll_sum`. Returns a scalar, nats; NaN if nothing is valid.
     """
-    total, count = masked_nll_sum(params, target, mask)
+    total, count = masked_nll_sum(params, target, mask, weight)
     return total / count

@@ -19,7 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
-from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error
+from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error, window_weights
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.components import (
     GridPairs,
@@ -72,6 +72,11 @@ class SocialLSTMConfig:
         ade_weight: weight of the means' mean Euclidean distance (the ADE as a loss)
             added to the NLL; its minimiser is the spatial median, the point the ADE
             rewards, which stays nearer the common case when a few agents stop or turn.
+        balance: how the losses average over a batch: ``rows`` (every valid agent-step
+            counts the same, so windows of dense crowds dominate) or ``windows`` (each
+            window's mean counts the same, :func:`cftraj.losses.window_weights`).  On
+            ETH/UCY the two crowded UNIV recordings hold about 70 % of the training
+            rows of the other scenes' models, and their walkers slow down more.
     """
 
     embed_dim: int = 32
@@ -87,6 +92,7 @@ class SocialLSTMConfig:
     precision: Literal["fp32", "bf16"] = "fp32"
     mse_weight: float = 0.0
     ade_weight: float = 0.0
+    balance: Literal["rows", "windows"] = "rows"
 
     def __post_init__(self) -> None:
         if min(self.mse_weight, self.ade_weight) < 0:
@@ -215,24 +221,37 @@ class SocialLSTM(LearnedPredictor):
         ``ade_weight`` ask for."""
         assert out.gaussian is not None and out.mean is not None
         mask = self.loss_mask(batch, out)
-        nll = masked_mean_nll(out.gaussian, batch.fut, mask)
+        rows = self.row_weights(batch, mask)
+        nll = masked_mean_nll(out.gaussian, batch.fut, mask, rows)
         losses = {"nll": nll.detach()}
-        losses["loss"] = nll + self.point_losses(out.mean, batch.fut, mask, losses)
+        losses["loss"] = nll + self.point_losses(out.mean, batch.fut, mask, losses, rows)
         return losses
 
+    def row_weights(self, batch: SceneBatch, mask: Tensor) -> Tensor | None:
+        """``(N,)`` loss weights of the rows under ``balance`` (None: all equal)."""
+        if self.config.balance == "rows":
+            return None
+        return window_weights(mask, batch.window, batch.num_windows)
+
     def point_losses(
-        self, mean: Tensor, fut: Tensor, mask: Tensor, log: dict[str, Tensor]
+        self,
+        mean: Tensor,
+        fut: Tensor,
+        mask: Tensor,
+        log: dict[str, Tensor],
+        rows: Tensor | None = None,
     ) -> Tensor | float:
         """``mse_weight · MSE + ade_weight · ADE`` of the means over ``mask`` (0 if both
-        weights are 0); the unweighted terms are added to ``log``, detached, as
-        ``mse`` and ``dist`` (not ``ade``: ``val_ade`` is the validation metric)."""
+        weights are 0), rows weighted by ``rows`` if given; the unweighted terms are
+        added to ``log``, detached, as ``mse`` and ``dist`` (not ``ade``: ``val_ade``
+        is the validation metric)."""
         total: Tensor | float = 0.0
         for key, weight, fn in (
             ("mse", self.config.mse_weight, masked_mean_sq_error),
             ("dist", self.config.ade_weight, masked_mean_distance),
         ):
             if weight > 0:
-                term = fn(mean, fut, mask)
+                term = fn(mean, fut, mask, rows)
                 total = total + weight * term
                 log[key] = term.detach()
         return total

@@ -37,7 +37,7 @@ from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
 from cftraj.losses.gmm import kl_diag_gaussians
-from cftraj.losses.point import masked_mean_sq_error
+from cftraj.losses.point import masked_mean_sq_error, window_weights
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.baselines.augment import with_random_rotation
 from cftraj.models.components import (
@@ -166,18 +166,22 @@ class VAE(SocialLSTM):
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None and out.mean is not None
         mask = batch.fut_valid
+        rows = self.row_weights(batch, mask)
         if self.config.recon == "nll":
-            recon = masked_mean_nll(out.gaussian, batch.fut, mask)
+            recon = masked_mean_nll(out.gaussian, batch.fut, mask, rows)
         else:
-            recon = masked_mean_sq_error(out.mean, batch.fut, mask)
+            recon = masked_mean_sq_error(out.mean, batch.fut, mask, rows)
         losses = {"recon": recon.detach()}
-        recon = recon + self.point_losses(out.mean, batch.fut, mask, losses)
+        recon = recon + self.point_losses(out.mean, batch.fut, mask, losses, rows)
         if "mu_q" in out.aux:
             kl = kl_diag_gaussians(
                 out.aux["mu_q"], out.aux["var_q"], out.aux["mu_p"], out.aux["var_p"]
             )
             # The ELBO of a row is the sum of its F steps' NLL plus its KL; the
             # reconstruction here is a mean over steps, so the KL is divided by F too.
+            if rows is not None:  # ``balance: windows``: the mean of the windows' means
+                each = window_weights(mask[:, :1] | True, batch.window, batch.num_windows)
+                kl = kl * each * (batch.num_rows / batch.num_windows)
             kl = kl.mean() / batch.fut.shape[1]
             losses["kl"] = kl.detach()
             losses["loss"] = recon + self.config.beta * kl
