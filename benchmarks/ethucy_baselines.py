@@ -8,7 +8,8 @@ Each (model, scene) is one ``cftraj train MODEL --dataset ethucy --split SCENE``
 ``OUT/MODEL/SCENE`` with the packaged defaults (``cftraj/configs/MODEL.yaml``), budget
 flags on top, then ``cftraj evaluate --checkpoint`` on that scene's test set.  The five
 scenes' metrics are averaged per model (the ETH/UCY convention) next to constant
-velocity's, and written to ``OUT/summary.json`` and ``OUT/summary.md``.
+velocity's, and written to ``OUT/summary.json`` and ``OUT/summary.md``, with each run's
+validation ADE at the checkpoint it kept (``val ADE``: the number model selection sees).
 
 Runs are independent processes (``--jobs`` at a time, ``--threads`` intra-op threads
 each: on a small shared machine one thread per process is much faster than several).
@@ -19,6 +20,7 @@ run continues from its last checkpoint.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import resource
@@ -76,8 +78,20 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
     entry["timing"] = json.loads(timing_file.read_text()) if timing_file.is_file() else timing
     run_json = run / "run.json"
     if run_json.is_file():
-        entry["epochs"] = json.loads(run_json.read_text()).get("epochs")
+        meta = json.loads(run_json.read_text())
+        entry["epochs"] = meta.get("epochs")
+        entry["val_ade"] = kept_val_ade(run, meta.get("monitor", "val_loss"))
     return entry
+
+
+def kept_val_ade(run: Path, monitor: str) -> float | None:
+    """The validation ADE of the epoch whose checkpoint the run kept (the lowest
+    ``monitor``), from its logs (every attempt's, for a resumed run)."""
+    rows = []
+    for path in sorted((run / "logs").glob("version_*/metrics.csv")):
+        with open(path) as fh:
+            rows += [r for r in csv.DictReader(fh) if r.get(monitor) and r.get("val_ade")]
+    return float(min(rows, key=lambda r: float(r[monitor]))["val_ade"]) if rows else None
 
 
 def cv_results(args: argparse.Namespace) -> list[dict]:
@@ -96,9 +110,9 @@ def _fmt(x: float | None) -> str:
 
 def summarise(entries: dict[str, list[dict]], cv: list[dict], scenes: list[str]) -> str:
     lines = [
-        "| model | scene | epochs | ADE | FDE | minADE@K | minFDE@K | K | "
+        "| model | scene | epochs | val ADE | ADE | FDE | minADE@K | minFDE@K | K | "
         "coll. pred-pred % | coll. best-of-K pred-pred % | train min |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     rows = [("cv", [e for e in cv if e["split"] in scenes or e["split"] == "average"])]
     rows += list(entries.items())
@@ -109,7 +123,8 @@ def summarise(entries: dict[str, list[dict]], cv: list[dict], scenes: list[str])
             coll = m["collision_rate"]["pred_pred"]
             train_min = e.get("timing", {}).get("train_s")
             lines.append(
-                f"| {model} | {e['split']} | {e.get('epochs', '-')} | {_fmt(m['ade'])} | "
+                f"| {model} | {e['split']} | {e.get('epochs', '-')} | {_fmt(e.get('val_ade'))} | "
+                f"{_fmt(m['ade'])} | "
                 f"{_fmt(m['fde'])} | {_fmt(m.get('min_ade'))} | {_fmt(m.get('min_fde'))} | "
                 f"{m.get('k', '-')} | {_fmt(None if coll is None else 100 * coll)} | "
                 f"{_fmt(None if best is None else 100 * best)} | "
@@ -150,6 +165,8 @@ def main() -> None:
         if len(items) == len(args.scenes) == len(scenes):
             avg = average_results(items)
             avg["timing"] = {"train_s": sum(e["timing"]["train_s"] for e in items)}
+            vals = [e.get("val_ade") for e in items]
+            avg["val_ade"] = None if None in vals else sum(vals) / len(vals)
             items.append(avg)
     cv = cv_results(args)
     table = summarise(entries, cv, args.scenes)

@@ -4,8 +4,9 @@ much its walkers slow down against constant velocity.
     python benchmarks/ethucy_mix.py [--data-dir ../shared/data/ethucy] [--split zara1]
 
 For the training part of ``--split`` (every recording but the test scene's), and for
-the test part, one line per recording: windows, rows (agents in windows: what a loss
-averaged over rows weighs), their share, and the along-track distance by which the
+the test part, one line per recording: windows and their share (what a loss averaged
+over windows weighs), rows (agents in windows: what a loss averaged over rows weighs)
+and their share, and the along-track distance by which the
 constant-velocity extrapolation overshoots the true position at the last future step
 (median and mean over the fully observed rows walking at 0.6-1.5 m/s, in metres;
 positive: the walker ends up behind where CV puts them).  A model trained on rows
@@ -39,8 +40,8 @@ def table(ws: WindowSet, title: str) -> None:
     over, speed = overshoot(ws)
     walking = ws.focal & (speed >= 0.6) & (speed <= 1.5)
     print(f"{title}")
-    print(f"{'recording':<24} {'windows':>8} {'rows':>7} {'share':>6} {'walkers':>8} "
-          f"{'median':>7} {'mean':>7}")  # fmt: skip
+    print(f"{'recording':<24} {'windows':>8} {'share':>6} {'rows':>7} {'share':>6} "
+          f"{'walkers':>8} {'median':>7} {'mean':>7}")  # fmt: skip
     for i, name in enumerate(ws.scene_names):
         sel = walking & (row_scene == i)
         med = f"{np.median(over[sel]):7.3f}" if sel.any() else "      -"
@@ -48,7 +49,11 @@ def table(ws: WindowSet, title: str) -> None:
         n_rows = int(rows[ws.scene_index == i].sum())
         share = n_rows / max(len(row_scene), 1)
         n_win = int((ws.scene_index == i).sum())
-        print(f"{name:<24} {n_win:>8} {n_rows:>7} {share:>6.1%} {int(sel.sum()):>8} {med} {mean}")
+        w_share = n_win / max(ws.num_windows, 1)
+        print(
+            f"{name:<24} {n_win:>8} {w_share:>6.1%} {n_rows:>7} {share:>6.1%} "
+            f"{int(sel.sum()):>8} {med} {mean}"
+        )
 
 
 def main() -> None:
