@@ -75,8 +75,8 @@ class SocialLSTMConfig:
         balance: how the losses average over a batch: ``rows`` (every valid agent-step
             counts the same, so windows of dense crowds dominate) or ``windows`` (each
             window's mean counts the same, :func:`cftraj.losses.window_weights`).  On
-            ETH/UCY the two crowded UNIV recordings hold about 70 % of the training
-            rows of the other scenes' models, and their walkers slow down more.
+            ETH/UCY the two crowded UNIV recordings hold 71 % of zara1's training rows
+            but 32 % of its windows, and their walkers slow down more.
     """
 
     embed_dim: int = 32
@@ -242,9 +242,9 @@ class SocialLSTM(LearnedPredictor):
         rows: Tensor | None = None,
     ) -> Tensor | float:
         """``mse_weight · MSE + ade_weight · ADE`` of the means over ``mask`` (0 if both
-        weights are 0), rows weighted by ``rows`` if given; the unweighted terms are
-        added to ``log``, detached, as ``mse`` and ``dist`` (not ``ade``: ``val_ade``
-        is the validation metric)."""
+        weights are 0), rows weighted by ``rows`` if given; each term before its
+        weight is added to ``log``, detached, as ``mse`` and ``dist`` (not ``ade``:
+        ``val_ade`` is the validation metric)."""
         total: Tensor | float = 0.0
         for key, weight, fn in (
             ("mse", self.config.mse_weight, masked_mean_sq_error),

@@ -20,7 +20,7 @@ does the validation loss, which is the reconstruction loss of that prediction.
 
 Checkpoints and early stopping follow the validation ADE of the prior-mean prediction,
 not that loss: the decoder learns its sigmas from posterior latents, so the NLL at the
-prior mean grows while its ADE improves (on ETH/UCY it rose tenfold in five epochs), and
+prior mean grows while its ADE improves (on ETH/UCY more than tenfold in five epochs), and
 selecting on it kept the first epoch every time.
 
 This is the student without its teacher-matching term, so it isolates what a latent
@@ -180,7 +180,7 @@ class VAE(SocialLSTM):
             # The ELBO of a row is the sum of its F steps' NLL plus its KL; the
             # reconstruction here is a mean over steps, so the KL is divided by F too.
             if rows is not None:  # ``balance: windows``: the mean of the windows' means
-                each = window_weights(mask[:, :1] | True, batch.window, batch.num_windows)
+                each = window_weights(torch.ones_like(mask[:, :1]), batch.window, batch.num_windows)
                 kl = kl * each * (batch.num_rows / batch.num_windows)
             kl = kl.mean() / batch.fut.shape[1]
             losses["kl"] = kl.detach()
