@@ -51,6 +51,8 @@ _QUIET = (
     ".*overridden `transfer_batch_to_device`.*",
     ".*does not have many workers.*",
     ".*isinstance\\(treespec, LeafSpec\\).*",
+    # A resumed run's checkpoint folder holds its checkpoints, on purpose.
+    ".*Checkpoint directory .* exists and is not empty.*",
 )
 
 
