@@ -21,6 +21,7 @@ from torch import Tensor, nn
 from cftraj.data.batch import SceneBatch
 from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error, window_weights
 from cftraj.metrics.nll import masked_mean_nll
+from cftraj.models.baselines.augment import with_random_mirror
 from cftraj.models.components import (
     GridPairs,
     GridSpec,
@@ -275,9 +276,16 @@ def _cat(a: Tensor, b: Tensor) -> Tensor:
 
 @dataclass
 class VanillaLSTMConfig(SocialLSTMConfig):
-    """V-LSTM has no pooling."""
+    """V-LSTM has no pooling.
+
+    Attributes:
+        augment_mirror: reflect each training window with probability 1/2
+            (:func:`~cftraj.models.baselines.augment.with_random_mirror`; not for
+            lane-grid data).
+    """
 
     pooling: Literal["none"] = "none"
+    augment_mirror: bool = False
 
 
 @register_model("v-lstm")
@@ -285,3 +293,9 @@ class VanillaLSTM(SocialLSTM):
     """V-LSTM: encoder–decoder on each agent's own history only."""
 
     Config = VanillaLSTMConfig
+    config: VanillaLSTMConfig
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        if self.training and self.config.augment_mirror:
+            return with_random_mirror(super().forward, batch)
+        return super().forward(batch)

@@ -1,20 +1,26 @@
-"""Random rotation: points, Gaussians (against explicit covariance matrices), batches."""
+"""Random rotation and reflection: points, Gaussians (against explicit covariance
+matrices), batches, and the models that use them."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from unittest import mock
 
 import numpy as np
+import pytest
 import torch
 
 from cftraj.metrics.nll import bivariate_gaussian_nll
 from cftraj.models.baselines.augment import (
+    mirror_batch,
+    mirror_output,
     rotate_batch,
     rotate_gaussian,
     rotate_output,
     rotate_points,
 )
-from cftraj.models.learned import ModelOutput
+from cftraj.models.learned import ModelContext, ModelOutput, build_model
 from tests.models.components._batches import random_batch
 
 
@@ -79,3 +85,78 @@ def test_rotate_batch_per_window_and_back() -> None:
     assert back.mean is not None and back.samples is not None
     torch.testing.assert_close(back.mean, batch.fut)
     torch.testing.assert_close(back.samples[:, 2], batch.fut)
+
+
+def test_mirror_batch_flips_only_the_chosen_windows_and_back() -> None:
+    batch = random_batch(2, [3, 2])
+    flip = torch.tensor([False, True])
+    m = mirror_batch(batch, flip)
+    torch.testing.assert_close(m.hist[:3], batch.hist[:3])
+    torch.testing.assert_close(m.hist[3:, ..., 0], batch.hist[3:, ..., 0])
+    torch.testing.assert_close(m.hist[3:, ..., 1], -batch.hist[3:, ..., 1])
+    torch.testing.assert_close(m.fut[3:, ..., 1], -batch.fut[3:, ..., 1])
+    torch.testing.assert_close(m.hist_vel[3:, ..., 1], -batch.hist_vel[3:, ..., 1])
+    out = ModelOutput(mean=m.fut, samples=m.fut[:, None].expand(-1, 4, -1, -1))
+    back = mirror_output(out, batch, flip)
+    assert back.mean is not None and back.samples is not None
+    torch.testing.assert_close(back.mean, batch.fut)
+    torch.testing.assert_close(back.samples[:, 3], batch.fut)
+
+
+def test_mirror_gaussian_matches_reflected_covariance() -> None:
+    # Reflecting y: mu_y -> -mu_y and the covariance F Sigma F with F = diag(1, -1).
+    batch = random_batch(3, [4])
+    gen = torch.Generator().manual_seed(3)
+    n, f = batch.num_rows, batch.fut.shape[1]
+    params = torch.cat(
+        [
+            torch.randn(n, f, 2, generator=gen),
+            torch.rand(n, f, 2, generator=gen) + 0.1,
+            torch.rand(n, f, 1, generator=gen) * 1.8 - 0.9,
+        ],
+        dim=-1,
+    ).double()
+    out = mirror_output(ModelOutput(gaussian=params), batch, torch.tensor([True])).gaussian
+    assert out is not None
+    flip = np.diag([1.0, -1.0])
+    for i, t in [(0, 0), (2, f - 1)]:
+        mu, (sx, sy, rho) = params[i, t, :2].numpy(), params[i, t, 2:].numpy()
+        cov = np.array([[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]])
+        new_cov, new_mu = flip @ cov @ flip, flip @ mu
+        nsx, nsy = math.sqrt(new_cov[0, 0]), math.sqrt(new_cov[1, 1])
+        want = [*new_mu, nsx, nsy, new_cov[0, 1] / (nsx * nsy)]
+        np.testing.assert_allclose(out[i, t].numpy(), want, rtol=1e-12)
+    target = torch.randn(n, f, 2, generator=gen).double()
+    torch.testing.assert_close(
+        bivariate_gaussian_nll(out, target * torch.tensor([1.0, -1.0]).double()),
+        bivariate_gaussian_nll(params, target),
+    )
+
+
+def test_mirror_refuses_lane_grid_batches() -> None:
+    batch = random_batch(4, [3])
+    batch.extras["grid_cell"] = torch.full((batch.num_rows,), -1, dtype=torch.int8)
+    with pytest.raises(ValueError, match="grid_cell"):
+        mirror_batch(batch, torch.tensor([True]))
+
+
+@pytest.mark.parametrize("name", ["v-lstm", "s-lstm", "cs-lstm", "vae"])
+def test_models_train_on_mirrored_windows(name: str) -> None:
+    """With every window reflected, the loss is the loss of the reflected batch."""
+    batch = random_batch(5, [3, 2])
+    fut = batch.hist[:, -1:] + torch.randn(
+        batch.fut.shape, generator=torch.Generator().manual_seed(5)
+    )
+    batch = replace(batch, fut=fut)
+    context = ModelContext(batch.hist.shape[1], batch.fut.shape[1], 0.4, "toy")
+    torch.manual_seed(0)
+    model = build_model(name, {"augment_mirror": True}, context)
+    model.train()
+    flipped = mirror_batch(batch, torch.ones(2, dtype=torch.bool))
+    with mock.patch("torch.rand", lambda n, **kw: torch.zeros(n)):  # every window flips
+        torch.manual_seed(1)
+        augmented = model.loss(batch, model(batch))["loss"]
+    model.config.augment_mirror = False
+    torch.manual_seed(1)
+    plain = model.loss(flipped, model(flipped))["loss"]
+    torch.testing.assert_close(augmented, plain)

@@ -1,4 +1,4 @@
-"""Random rotation of whole windows, the data augmentation the baselines share.
+"""Random rotations and reflections of whole windows, the augmentations the baselines share.
 
 Every model here works on positions relative to each row's last observed point, so a
 translation changes nothing; a rotation does (the encoders see the scene's axes).
@@ -10,6 +10,14 @@ A model rotates its input batch, predicts, and rotates its predictions back with
 :func:`rotate_output`: the loss is then computed against the original targets, which
 for L2 and Gaussian NLL is exactly the loss on the rotated window (both are invariant
 under rotating prediction and target together).
+
+A reflection (:func:`with_random_mirror`) is the symmetry a rotation cannot give, and
+the one the heading-aligned frames leave: in its own heading frame a walker veering
+left around a group is the mirror image of one veering right, and the five scenes'
+layouts make one side more common than the other.  The same argument makes the loss on
+the original targets of the reflected-back predictions the loss on the reflected
+window.  Rows that carry road-relative extras (NGSIM's lane-grid cells and lane-change
+labels) cannot be reflected without swapping their lanes, so those batches are refused.
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from functools import partial
 
 import torch
 from torch import Tensor
@@ -26,13 +35,20 @@ from cftraj.models.components import rotate_gaussian, rotate_points
 from cftraj.models.learned import ModelOutput
 
 __all__ = [
+    "mirror_batch",
+    "mirror_output",
     "random_angles",
     "rotate_batch",
     "rotate_gaussian",
     "rotate_output",
     "rotate_points",
+    "with_augmentation",
+    "with_random_mirror",
     "with_random_rotation",
 ]
+
+#: Extras whose values are tied to the road's left and right (lane grid, lane changes).
+SIDED_EXTRAS = ("grid_cell", "lat_maneuver")
 
 
 def random_angles(batch: SceneBatch, generator: torch.Generator | None = None) -> Tensor:
@@ -83,3 +99,75 @@ def with_random_rotation(
     angles = random_angles(batch)
     out = predict(rotate_batch(batch, angles))
     return rotate_output(out, batch, -angles)
+
+
+def _y_sign(flip: Tensor, batch: SceneBatch, like: Tensor) -> Tensor:
+    """``(N, 1.., 2)`` factors ``(1, -1)`` for the rows of flipped windows, ``(1, 1)``
+    for the others, broadcasting against ``like`` ``(N, ..., 2)``."""
+    y = torch.where(flip[batch.window], -1.0, 1.0).to(like.dtype)
+    sign = torch.stack([torch.ones_like(y), y], dim=-1)
+    return sign.reshape((like.shape[0],) + (1,) * (like.ndim - 2) + (2,))
+
+
+def mirror_batch(batch: SceneBatch, flip: Tensor) -> SceneBatch:
+    """The batch with every window ``b`` where ``flip[b]`` reflected across the x axis
+    (``y -> -y``); ``flip`` is ``(B,)`` bool.
+
+    Raises:
+        ValueError: the batch carries road-relative extras (:data:`SIDED_EXTRAS`).
+    """
+    sided = [k for k in SIDED_EXTRAS if k in batch.extras]
+    if sided:
+        raise ValueError(
+            f"cannot mirror windows with extras {sided}: a reflection would swap their "
+            "lanes left and right; set model.augment_mirror=false for lane-grid data"
+        )
+    sign = _y_sign(flip, batch, batch.hist)
+    return replace(
+        batch, hist=batch.hist * sign, hist_vel=batch.hist_vel * sign, fut=batch.fut * sign
+    )
+
+
+def mirror_output(out: ModelOutput, batch: SceneBatch, flip: Tensor) -> ModelOutput:
+    """Reflect a model's absolute predictions for the windows where ``flip`` (``(B,)``).
+
+    Means and samples get ``y -> -y``; a bivariate Gaussian's ``mu_y`` and correlation
+    ``rho`` change sign (the sigmas do not); ``aux`` is left as it is.
+    """
+
+    def points(x: Tensor | None) -> Tensor | None:
+        return None if x is None else x * _y_sign(flip, batch, x)
+
+    gaussian = out.gaussian
+    if gaussian is not None:
+        mu = gaussian[..., :2] * _y_sign(flip, batch, gaussian[..., :2])
+        rho = gaussian[..., 4:] * _y_sign(flip, batch, gaussian[..., :2])[..., 1:]
+        gaussian = torch.cat([mu, gaussian[..., 2:4], rho], dim=-1)
+    return ModelOutput(
+        mean=points(out.mean), gaussian=gaussian, samples=points(out.samples), aux=out.aux
+    )
+
+
+def with_random_mirror(
+    predict: Callable[[SceneBatch], ModelOutput], batch: SceneBatch
+) -> ModelOutput:
+    """``predict`` on a copy of ``batch`` with each window reflected with probability
+    1/2, predictions reflected back."""
+    flip = torch.rand(batch.num_windows, device=batch.hist.device) < 0.5
+    return mirror_output(predict(mirror_batch(batch, flip)), batch, flip)
+
+
+def with_augmentation(
+    predict: Callable[[SceneBatch], ModelOutput],
+    batch: SceneBatch,
+    *,
+    rotation: bool = False,
+    mirror: bool = False,
+) -> ModelOutput:
+    """``predict`` on ``batch`` under the chosen random augmentations (a reflection
+    after a rotation: a reflection across a random axis when both are on)."""
+    if mirror:
+        predict = partial(with_random_mirror, predict)
+    if rotation:
+        return with_random_rotation(predict, batch)
+    return predict(batch)

@@ -37,7 +37,7 @@ from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
 from cftraj.errors import CftrajError
-from cftraj.models.baselines.augment import with_random_rotation
+from cftraj.models.baselines.augment import with_augmentation
 from cftraj.models.components import last_heading
 from cftraj.models.learned import ModelContext, ModelOutput, register_model
 from cftraj.models.social import SocialLSTM, SocialLSTMConfig
@@ -84,6 +84,9 @@ class CSLSTMConfig(SocialLSTMConfig):
         train_rows: rows in the loss: ``all``, ``focal`` or ``ego`` (each window's
             first row; see the module docstring).
         augment_rotation: rotate each training window by a random angle.
+        augment_mirror: reflect each training window with probability 1/2
+            (:func:`~cftraj.models.baselines.augment.with_random_mirror`; not for
+            lane-grid data).
         precision: as the family's (``fp32`` or ``bf16``).
     """
 
@@ -96,6 +99,7 @@ class CSLSTMConfig(SocialLSTMConfig):
     brake_ratio: float = 0.8
     train_rows: Literal["all", "focal", "ego"] = "all"
     augment_rotation: bool = False
+    augment_mirror: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -185,8 +189,11 @@ class CSLSTM(SocialLSTM):
         return maneuvers_from_trajectory(batch, cfg.lane_change_m, cfg.brake_ratio)
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
-        if self.training and self.config.augment_rotation:
-            return with_random_rotation(self._forward, batch)
+        cfg = self.config
+        if self.training and (cfg.augment_rotation or cfg.augment_mirror):
+            return with_augmentation(
+                self._forward, batch, rotation=cfg.augment_rotation, mirror=cfg.augment_mirror
+            )
         return self._forward(batch)
 
     def _forward(self, batch: SceneBatch) -> ModelOutput:

@@ -39,7 +39,7 @@ from cftraj.data.batch import SceneBatch
 from cftraj.losses.gmm import kl_diag_gaussians
 from cftraj.losses.point import masked_mean_sq_error, window_weights
 from cftraj.metrics.nll import masked_mean_nll
-from cftraj.models.baselines.augment import with_random_rotation
+from cftraj.models.baselines.augment import with_augmentation
 from cftraj.models.components import (
     HistoryEncoder,
     LSTMDecoder,
@@ -66,6 +66,9 @@ class VAEConfig(SocialLSTMConfig):
         recon: ``nll`` (bivariate Gaussian NLL) or ``l2`` (squared error of the means).
         eval_samples: samples per row returned in eval mode (K).
         augment_rotation: rotate each training window by a random angle.
+        augment_mirror: reflect each training window with probability 1/2
+            (:func:`~cftraj.models.baselines.augment.with_random_mirror`; not for
+            lane-grid data).
         eval_seed: seed of the evaluation draws.
     """
 
@@ -76,6 +79,7 @@ class VAEConfig(SocialLSTMConfig):
     recon: Literal["nll", "l2"] = "nll"
     eval_samples: int = 20
     augment_rotation: bool = False
+    augment_mirror: bool = False
     eval_seed: int = 0
 
     def __post_init__(self) -> None:
@@ -137,8 +141,11 @@ class VAE(SocialLSTM):
         return self.to_scene(batch, self.decoder(inputs, n_fut).view(n, s, n_fut, 5))
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
-        if self.training and self.config.augment_rotation:
-            return with_random_rotation(self._forward, batch)
+        cfg = self.config
+        if self.training and (cfg.augment_rotation or cfg.augment_mirror):
+            return with_augmentation(
+                self._forward, batch, rotation=cfg.augment_rotation, mirror=cfg.augment_mirror
+            )
         return self._forward(batch)
 
     def _forward(self, batch: SceneBatch) -> ModelOutput:
