@@ -50,7 +50,6 @@ from torch.utils.flop_counter import FlopCounterMode
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import train_throughput as tt  # noqa: E402
 
-from cftraj.config import parse_overrides  # noqa: E402
 from cftraj.data.batch import SceneBatch, collate_windows  # noqa: E402
 from cftraj.data.windows import WindowSet  # noqa: E402
 from cftraj.models.learned import LearnedModel  # noqa: E402
@@ -188,28 +187,12 @@ def model_row(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--models", nargs="+", default=["cs-lstm", "cf-lstm"])
-    ap.add_argument("--neighbours", nargs="+", type=float, default=[1.0, 5.0])
-    ap.add_argument("--batch-size", type=int, default=128)
-    ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=30)
-    ap.add_argument("--eval-batch-sizes", nargs="+", type=int, default=[128, 512, 2048])
-    ap.add_argument("--eval-windows", type=int, default=2048)
-    ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    tt.add_common_arguments(ap, ["cs-lstm", "cf-lstm"], 2048)
     ap.add_argument("--no-measure", action="store_true", help="count and bound only")
-    ap.add_argument(
-        "--set", action="append", default=[], metavar="MODEL:KEY=VALUE", help="model config"
-    )
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    per_model: dict[str, list[str]] = {}
-    for item in args.set:
-        name, _, kv = item.partition(":")
-        per_model.setdefault(name, []).append(f"model.{kv}")
-    overrides = {
-        name: parse_overrides(per_model.get(name, [])).get("model", {}) for name in args.models
-    }
+    overrides = tt.model_overrides(args)
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"

@@ -269,31 +269,40 @@ def evaluate_rate(model: LearnedModel, ws: WindowSet, sizes: list[int], windows:
     return rates
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--models", nargs="+", default=["cs-lstm", "cf-lstm", "v-lstm", "s-lstm", "s-gan", "vae"]
-    )
+def add_common_arguments(ap: argparse.ArgumentParser, models: list[str], eval_windows: int) -> None:
+    """The options this benchmark shares with ``roofline.py``."""
+    ap.add_argument("--models", nargs="+", default=models)
     ap.add_argument("--neighbours", nargs="+", type=float, default=[1.0, 5.0])
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--eval-batch-sizes", nargs="+", type=int, default=[128, 512, 2048])
-    ap.add_argument("--eval-windows", type=int, default=4096)
+    ap.add_argument("--eval-windows", type=int, default=eval_windows)
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
-    ap.add_argument("--no-trainer", action="store_true", help="skip the Lightning measurement")
     ap.add_argument(
         "--set", action="append", default=[], metavar="MODEL:KEY=VALUE", help="model config"
     )
+
+
+def model_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """{model: its ``model:`` overrides} from the ``--set MODEL:KEY=VALUE`` options."""
+    per_model: dict[str, list[str]] = {}
+    for item in args.set:
+        name, _, kv = item.partition(":")
+        per_model.setdefault(name, []).append(f"model.{kv}")
+    return {name: parse_overrides(per_model.get(name, [])).get("model", {}) for name in args.models}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_common_arguments(ap, ["cs-lstm", "cf-lstm", "v-lstm", "s-lstm", "s-gan", "vae"], 4096)
+    ap.add_argument("--no-trainer", action="store_true", help="skip the Lightning measurement")
     args = ap.parse_args()
     for name in ("lightning.pytorch", "lightning.fabric"):
         logging.getLogger(name).setLevel(logging.ERROR)
     if args.threads:
         torch.set_num_threads(args.threads)
-    per_model: dict[str, list[str]] = {}
-    for item in args.set:
-        name, _, kv = item.partition(":")
-        per_model.setdefault(name, []).append(f"model.{kv}")
+    per_model = model_overrides(args)
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"
@@ -305,7 +314,7 @@ def main() -> None:
         ws = highway_windows(max(n_windows, args.eval_windows), mean_nb)
         nb = float(np.diff(ws.window_ptr).mean() - 1)
         for name in args.models:
-            overrides = parse_overrides(per_model.get(name, [])).get("model", {})
+            overrides = per_model[name]
             model = make_model(name, overrides)
             if args.no_trainer:
                 tr, tr_load = float("nan"), float("nan")

@@ -2,26 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from cftraj.metrics.collisions import colliding_agents
-
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "teacher_separability.py"
+from tests._benchmarks import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def sep():
-    spec = importlib.util.spec_from_file_location("teacher_separability", _PATH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("teacher_separability")
 
 
 def test_mutual_information_by_hand(sep) -> None:
