@@ -140,9 +140,9 @@ def mirror_output(out: ModelOutput, batch: SceneBatch, flip: Tensor) -> ModelOut
 
     gaussian = out.gaussian
     if gaussian is not None:
-        mu = gaussian[..., :2] * _y_sign(flip, batch, gaussian[..., :2])
-        rho = gaussian[..., 4:] * _y_sign(flip, batch, gaussian[..., :2])[..., 1:]
-        gaussian = torch.cat([mu, gaussian[..., 2:4], rho], dim=-1)
+        sign = _y_sign(flip, batch, gaussian[..., :2])
+        rho = gaussian[..., 4:] * sign[..., 1:]
+        gaussian = torch.cat([gaussian[..., :2] * sign, gaussian[..., 2:4], rho], dim=-1)
     return ModelOutput(
         mean=points(out.mean), gaussian=gaussian, samples=points(out.samples), aux=out.aux
     )
