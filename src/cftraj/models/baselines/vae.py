@@ -186,10 +186,12 @@ class VAE(SocialLSTM):
             )
             # The ELBO of a row is the sum of its F steps' NLL plus its KL; the
             # reconstruction here is a mean over steps, so the KL is divided by F too.
-            if rows is not None:  # ``balance: windows``: the mean of the windows' means
+            if rows is None:
+                kl = kl.mean()
+            else:  # ``balance: windows``: the mean of the windows' means
                 each = window_weights(torch.ones_like(mask[:, :1]), batch.window, batch.num_windows)
-                kl = kl * each * (batch.num_rows / batch.num_windows)
-            kl = kl.mean() / batch.fut.shape[1]
+                kl = (kl * each).sum() / batch.num_windows
+            kl = kl / batch.fut.shape[1]
             losses["kl"] = kl.detach()
             losses["loss"] = recon + self.config.beta * kl
         else:
