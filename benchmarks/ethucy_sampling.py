@@ -2,17 +2,20 @@
 agent and joint, and the joint samples' collision rate, for each sampling design.
 
     python benchmarks/ethucy_sampling.py --runs /tmp/eth_cf --out /tmp/eth_sampling \
-        [--models cf-lstm cv-sampled s-gan] [--parts val test] [--samples 20]
+        [--models cf-lstm cv-sampled s-gan] [--parts val test] [--samples 20] \
+        [--designs window:sobol ...] [--spreads 0.8 1.0 ...]
 
 A design is a coupling (``agent``: independent draws per agent; ``window``: a window's
-agents share them) and a draw (``iid`` or ``sobol``); see docs/baselines.md, *How the
-samples are drawn*.  Each model is evaluated on each scene with each design it takes
+agents share them), a draw (``iid`` or ``sobol``) and a spread (a factor on the draws:
+``--sample-spread``; S-GAN takes none); see docs/baselines.md, *How the samples are
+drawn*.  Each model is evaluated on each scene with each design it takes
 (S-GAN: the couplings only), on the validation windows of the split's training scenes
 (``val``, where a design is chosen) and on the test scene (``test``).  Trained models
 come from ``RUNS/MODEL/SCENE`` (``benchmarks/ethucy_baselines.py``'s layout; several
 ``--runs`` folders are searched in order); ``cv-sampled`` needs none.  The five scenes'
 numbers are averaged (the ETH/UCY convention) and written to ``OUT/sampling.json`` and
-``OUT/sampling.md``.
+``OUT/sampling.md``, which ends with each model's design chosen on ``val`` (the least
+sum of per-agent and joint minADE) and its ``test`` numbers.
 """
 
 from __future__ import annotations
@@ -42,17 +45,53 @@ def _predictor(model: str, scene: str, runs: list[Path]):  # noqa: ANN202
     sys.exit(f"no trained {model} for {scene} under {', '.join(map(str, runs))}")
 
 
-def _designs(model: str) -> tuple[tuple[str, str], ...]:
-    return tuple(d for d in DESIGNS if d[1] == "iid") if model == "s-gan" else DESIGNS
+def _designs(
+    model: str, designs: tuple[tuple[str, str], ...], spreads: list[float]
+) -> list[tuple[str, str, float | None]]:
+    if model == "s-gan":  # its own noise: the couplings only
+        return [(c, "iid", None) for c in dict.fromkeys(c for c, _ in designs)]
+    return [(c, d, s) for c, d in designs for s in spreads]
 
 
-def _row(model: str, part: str, coupling: str, draws: str, avg: dict) -> str:
-    m = avg["metrics"]
+def _design(text: str) -> tuple[str, str]:
+    coupling, _, draws = text.partition(":")
+    if (coupling, draws) not in DESIGNS:
+        raise argparse.ArgumentTypeError(f"a design is COUPLING:DRAWS, one of {DESIGNS}")
+    return coupling, draws
+
+
+def _score(entry: dict) -> float:
+    m = entry["average"]["metrics"]
+    return m["min_ade"] + m["joint_min_ade"]
+
+
+def _row(entry: dict) -> str:
+    m = entry["average"]["metrics"]
+    spread = "-" if entry["spread"] is None else f"{entry['spread']:g}"
     return (
-        f"| {model} | {part} | {coupling} | {draws} | {m['min_ade']:.3f} / {m['min_fde']:.3f} | "
+        f"| {entry['model']} | {entry['part']} | {entry['coupling']} | {entry['draws']} | "
+        f"{spread} | {m['min_ade']:.3f} / {m['min_fde']:.3f} | "
         f"{m['joint_min_ade']:.3f} / {m['joint_min_fde']:.3f} | "
         f"{100 * m['collision_rate_samples']['pred_pred']:.2f} |"
     )
+
+
+def _chosen(results: list[dict], header: str) -> str:
+    """Each model's design with the least validation score, and its test row."""
+    key = ("model", "coupling", "draws", "spread")
+    test = {tuple(r[k] for k in key): r for r in results if r["part"] == "test"}
+    rows = []
+    for model in dict.fromkeys(r["model"] for r in results):
+        val = [r for r in results if r["model"] == model and r["part"] == "val"]
+        if val:
+            best = min(val, key=_score)
+            rows.append(_row(best))
+            if tuple(best[k] for k in key) in test:
+                rows.append(_row(test[tuple(best[k] for k in key)]))
+    if not rows:
+        return ""
+    title = "\nChosen on validation (least per-agent + joint minADE), with its test numbers:\n\n"
+    return title + header + "\n".join(rows) + "\n"
 
 
 def main() -> None:
@@ -63,34 +102,40 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["cf-lstm", "cv-sampled"])
     ap.add_argument("--parts", nargs="+", choices=("val", "test"), default=["val", "test"])
     ap.add_argument("--samples", type=int, default=20)
+    ap.add_argument(
+        "--designs", nargs="+", type=_design, default=list(DESIGNS), help="COUPLING:DRAWS"
+    )
+    ap.add_argument("--spreads", nargs="+", type=float, default=[1.0])
     args = ap.parse_args()
+    if any(not s > 0 for s in args.spreads):
+        ap.error("--spreads must be > 0")
     torch.set_num_threads(1)
     info = get_dataset("ethucy")
     scenes = list(info.splits)
     results, lines = [], []
     for model in args.models:
         for part in args.parts:
-            for coupling, draws in _designs(model):
+            for coupling, draws, spread in _designs(model, tuple(args.designs), args.spreads):
                 t0 = time.perf_counter()
                 entries = []
                 for scene in scenes:
                     predictor = _predictor(model, scene, args.runs)
-                    set_sampling(predictor, None, coupling, None if model == "s-gan" else draws)
+                    set_sampling(predictor, spread, coupling, None if model == "s-gan" else draws)
                     entries += evaluate_splits(
                         predictor, info, args.data_dir, [scene], samples=args.samples, part=part
                     )
-                avg = average_results(entries)
                 design = {"model": model, "part": part, "coupling": coupling, "draws": draws}
-                results.append({**design, "scenes": entries, "average": avg})
-                lines.append(_row(model, part, coupling, draws, avg))
+                entry = {**design, "spread": spread, "scenes": entries}
+                results.append({**entry, "average": average_results(entries)})
+                lines.append(_row(results[-1]))
                 print(f"{lines[-1]}  ({time.perf_counter() - t0:.0f} s)", flush=True)
     header = (
-        f"| model | part | coupling | draws | best of {args.samples} per agent | "
-        f"best of {args.samples} joint | samples % |\n|---|---|---|---|---:|---:|---:|\n"
+        f"| model | part | coupling | draws | spread | best of {args.samples} per agent | "
+        f"best of {args.samples} joint | samples % |\n|---|---|---|---|---|---:|---:|---:|\n"
     )
     write_json_atomic(args.out / "sampling.json", results)
     with atomic_path(args.out / "sampling.md") as tmp:
-        tmp.write_text(header + "\n".join(lines) + "\n")
+        tmp.write_text(header + "\n".join(lines) + "\n" + _chosen(results, header))
     print(f"wrote {args.out / 'sampling.md'}")
 
 

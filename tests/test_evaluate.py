@@ -225,8 +225,8 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
     sampled = create_predictor("cv-sampled")
     set_sampling(sampled, coupling="window", draws="sobol")
     assert (sampled.coupling, sampled.draws) == ("window", "sobol")
-    with pytest.raises(CftrajError, match="fitted angle_std and speed_std"):
-        set_sampling(sampled, 0.5)
+    set_sampling(sampled, 0.5)
+    assert sampled.spread == 0.5 and sampled.coupling == "window"
     gan = build_model("s-gan", {"encoder_dim": 8, "decoder_dim": 8, "noise_dim": 2}, ctx)
     set_sampling(gan, coupling="window")
     assert gan.config.noise_mix == "window"

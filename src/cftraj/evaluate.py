@@ -295,9 +295,10 @@ def set_sampling(
 ) -> None:
     """How a model that samples draws its samples, for the models that take these
     settings: ``spread`` scales the standard normal draws of the models that sample their
-    predicted Gaussians (their config's ``eval_spread``); ``coupling`` (``agent`` or
-    ``window``) says whether a window's agents share their draws, ``draws`` (``iid`` or
-    ``sobol``) whether a row's draws are independent or stratified
+    predicted Gaussians or, the VAE, its latent (their config's ``eval_spread``), and is
+    a factor on ``cv-sampled``'s fitted angle and speed spreads; ``coupling`` (``agent``
+    or ``window``) says whether a window's agents share their draws, ``draws`` (``iid``
+    or ``sobol``) whether a row's draws are independent or stratified
     (:func:`cftraj.models.components.normal_draws`): those models' ``eval_coupling`` and
     ``eval_draws``, ``cv-sampled``'s ``coupling`` and ``draws``, and S-GAN's
     ``noise_mix`` (coupling only).  ``None`` leaves a setting as it is.
@@ -326,8 +327,8 @@ def set_sampling(
         target, why = config, ""
         attrs = {"spread": "eval_spread", "coupling": "eval_coupling", "draws": "eval_draws"}
     elif config is None and hasattr(predictor, "coupling") and hasattr(predictor, "draws"):
-        target, attrs = predictor, {"coupling": "coupling", "draws": "draws"}
-        why = f"{name}'s spreads are its fitted angle_std and speed_std"
+        target, why = predictor, ""
+        attrs = {"spread": "spread", "coupling": "coupling", "draws": "draws"}
     elif config is not None and hasattr(config, "noise_mix"):
         target, attrs = config, {"coupling": "noise_mix"}
         why = (
@@ -338,7 +339,8 @@ def set_sampling(
         raise CftrajError(
             "--sample-spread, --sample-coupling and --sample-draws apply to cv-sampled, "
             "s-gan (coupling) and the models that sample their predicted Gaussians "
-            f"(cs-lstm, cf-lstm, v-lstm, s-lstm); {name} draws its samples otherwise"
+            f"or their latent (cs-lstm, cf-lstm, v-lstm, s-lstm, vae); {name} draws its samples "
+            "otherwise"
         )
     refused = [f"--sample-{option}" for option in asked if option not in attrs]
     if refused:

@@ -27,6 +27,13 @@ def test_samples_turn_and_scale_the_last_displacement() -> None:
     # A sample is a straight line at constant speed.
     torch.testing.assert_close(pred.samples[0, :, 2] - pred.samples[0, :, 1], step)
     torch.testing.assert_close(model.predict(batch).samples, pred.samples)  # reproducible
+    # The spread scales both spreads as one: the same draws, turned and scaled less.
+    model.spread = 0.5
+    half = model.predict(batch).samples[0, :, 0] - torch.tensor([1.0, 0.0])
+    torch.testing.assert_close(torch.atan2(half[:, 1], half[:, 0]), angle / 2)
+    torch.testing.assert_close(half.norm(dim=-1) - 1, (step.norm(dim=-1) - 1) / 2)
+    with pytest.raises(ValueError, match="spread > 0"):
+        create_predictor("cv-sampled", spread=0.0)
 
 
 @pytest.mark.parametrize("draws", ["iid", "sobol"])

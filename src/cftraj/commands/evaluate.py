@@ -45,8 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="scale the standard normal draws of the models that sample their Gaussians "
-        "(their config's eval_spread, default 1)",
+        help="scale the standard normal draws of the models that sample their Gaussians or "
+        "a latent (their config's eval_spread, default 1; cv-sampled: its fitted spreads)",
     )
     p.add_argument(
         "--sample-coupling",

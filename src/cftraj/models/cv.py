@@ -54,6 +54,8 @@ class SampledConstantVelocity(Predictor):
             share them: joint sample ``k`` turns and scales every agent alike).
         draws: ``iid`` or ``sobol`` (stratified, each draw still Gaussian;
             :func:`~cftraj.models.components.normal_draws`).
+        spread: a factor on both spreads at sampling time (``--sample-spread``), so a
+            fitted pair can be widened or narrowed as one.
     """
 
     def __init__(
@@ -64,13 +66,14 @@ class SampledConstantVelocity(Predictor):
         seed: int = 0,
         coupling: str = "agent",
         draws: str = "iid",
+        spread: float = 1.0,
     ) -> None:
-        if angle_std < 0 or speed_std < 0 or k < 1:
-            raise ValueError("angle_std and speed_std must be >= 0 and k >= 1")
+        if angle_std < 0 or speed_std < 0 or k < 1 or not spread > 0:
+            raise ValueError("angle_std and speed_std must be >= 0, k >= 1 and spread > 0")
         if coupling not in COUPLINGS or draws not in DRAWS:
             raise ValueError("coupling must be agent or window and draws iid or sobol")
         self.angle_std, self.speed_std, self.k, self.seed = angle_std, speed_std, k, seed
-        self.coupling, self.draws = coupling, draws
+        self.coupling, self.draws, self.spread = coupling, draws, spread
 
     def predict(self, batch: SceneBatch) -> Prediction:
         n_fut = batch.fut.shape[1]
@@ -90,8 +93,8 @@ class SampledConstantVelocity(Predictor):
             z = normal_draws(n, self.k, gen, self.draws, last.device)
         if window:
             z = z[batch.window]
-        angle = z[..., 0] * self.angle_std
-        scale = 1 + z[..., 1] * self.speed_std
+        angle = z[..., 0] * (self.angle_std * self.spread)
+        scale = 1 + z[..., 1] * (self.speed_std * self.spread)
         scale = scale.clamp_min(0).to(last.dtype)
         c, s = torch.cos(angle).to(last.dtype), torch.sin(angle).to(last.dtype)
         turned = rotate(offsets[:, None], c[..., None], s[..., None]) * scale[..., None, None]

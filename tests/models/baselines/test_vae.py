@@ -36,6 +36,29 @@ def test_eval_outputs_and_never_reads_the_future() -> None:
     assert_ignores_the_future(model, batch, pred)
 
 
+def test_latent_draws_follow_the_sampling_settings() -> None:
+    torch.manual_seed(0)
+    model = build_model("vae", {"eval_samples": 8, "hidden_dim": 16, "z_dim": 5}, CTX)
+    model.eval()
+    batch = random_batch(0, [3, 2])
+    gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    iid = model.latent_draws(batch, gen())
+    # Independent per agent: the stream of torch.randn, so earlier numbers stand.
+    torch.testing.assert_close(iid, torch.randn(5, 8, 5, generator=gen()))
+    model.config.eval_coupling = "window"
+    shared = model.latent_draws(batch, gen())
+    assert torch.equal(shared[0], shared[2]) and torch.equal(shared[3], shared[4])
+    assert not torch.equal(shared[0], shared[3])
+    model.config.eval_draws, model.config.eval_spread = "sobol", 0.5
+    sobol = model.latent_draws(batch, gen())
+    assert sobol.shape == (5, 8, 5) and torch.equal(sobol[0], sobol[1])
+    u = torch.special.ndtr(2 * sobol[0]).sort(dim=0).values  # back to uniforms, per axis
+    assert float(u.diff(dim=0).max()) <= 2 / 8 + 1e-6  # one draw in every 1/8 of each axis
+    # The samples decode those draws: a window's agents move together.
+    pred = model.predict(batch)
+    assert pred.samples is not None and pred.samples.shape == (5, 8, 3, 2)
+
+
 def test_training_loss_is_reconstruction_plus_beta_kl() -> None:
     torch.manual_seed(0)
     model = build_model("vae", {"beta": 0.5, "hidden_dim": 16, "prior": "standard"}, CTX)

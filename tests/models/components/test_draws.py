@@ -44,6 +44,16 @@ def test_sobol_draws_cover_better_for_best_of_k() -> None:
     assert best["sobol"] < 0.93 * best["iid"]
 
 
+def test_draws_of_any_width() -> None:
+    z = normal_draws(3000, 16, torch.Generator().manual_seed(4), "sobol", dim=7)
+    assert z.shape == (3000, 16, 7)
+    np.testing.assert_allclose(np.cov(z[:, 5].numpy().T), np.eye(7), atol=0.08)
+    u = np.sort(norm.cdf(z.numpy()), axis=1)
+    gaps = np.diff(np.concatenate([u, u[:, :1] + 1.0], axis=1), axis=1)
+    assert gaps.max() <= 2.0 / 16 + 1e-6  # stratified on every axis
+    assert normal_draws(2, 3, dim=7).shape == (2, 3, 7)
+
+
 def test_unknown_draws_are_refused() -> None:
     with pytest.raises(ValueError, match="iid, sobol"):
         normal_draws(2, 3, kind="halton")

@@ -20,7 +20,9 @@ trains that decode directly: the decoder only ever sees posterior latents, and t
 prior's mean is pulled towards their average by the KL, which is not the latent of the
 best deterministic future (docs/baselines.md, "The VAE's mean").  In eval mode
 ``forward`` decodes the prior mean for ``mean``/``gaussian`` and ``eval_samples``
-prior draws for ``samples`` (their means); it never reads the future, and neither
+prior draws for ``samples`` (their means; the draws follow the family's
+``eval_draws``, ``eval_coupling`` and ``eval_spread``, applied to the latent's standard
+normal draws: :meth:`VAE.latent_draws`); it never reads the future, and neither
 does the validation loss, which is the reconstruction loss of that prediction.
 
 Checkpoints and early stopping follow the validation ADE of the prior-mean prediction,
@@ -49,6 +51,7 @@ from cftraj.models.components import (
     HistoryEncoder,
     LSTMDecoder,
     last_position,
+    normal_draws,
 )
 from cftraj.models.learned import ModelContext, ModelOutput
 from cftraj.models.social import SocialLSTM, SocialLSTMConfig
@@ -162,14 +165,26 @@ class VAE(SocialLSTM):
         gen = torch.Generator(device=context.device)
         first = int(batch.window_index[0]) if batch.num_windows else 0
         gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
-        k = self.config.eval_samples
-        eps = torch.randn(context.shape[0], k, self.config.z_dim, generator=gen, device=gen.device)
-        z = torch.cat([mu_p[:, None], mu_p[:, None] + var_p.sqrt()[:, None] * eps.to(mu_p)], 1)
+        eps = self.latent_draws(batch, gen).to(mu_p)
+        z = torch.cat([mu_p[:, None], mu_p[:, None] + var_p.sqrt()[:, None] * eps], 1)
         decoded = self.decode_z(batch, context, z)  # (N, 1 + K, F, 5)
         gaussian = decoded[:, 0]
         return ModelOutput(
             mean=gaussian[..., :2], gaussian=gaussian, samples=decoded[:, 1:, :, :2], aux=aux
         )
+
+    def latent_draws(self, batch: SceneBatch, gen: torch.Generator) -> Tensor:
+        """The ``(N, K, z_dim)`` standard normal draws of the evaluation samples' latents
+        under ``eval_draws``, ``eval_coupling`` (``window``: a window's agents share each
+        draw, so joint sample ``k`` puts every agent at the same quantile of its prior)
+        and ``eval_spread`` (a factor on the draws)."""
+        cfg = self.config
+        window = cfg.eval_coupling == "window"
+        n = batch.num_windows if window else batch.num_rows
+        eps = normal_draws(n, cfg.eval_samples, gen, cfg.eval_draws, gen.device, dim=cfg.z_dim)
+        if window:
+            eps = eps[batch.window]
+        return eps * cfg.eval_spread if cfg.eval_spread != 1 else eps
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None and out.mean is not None

@@ -4,12 +4,13 @@ A best-of-K metric scores how well K samples cover the distribution they are dra
 from.  Independent draws leave some of it uncovered by chance; a randomised
 quasi-Monte Carlo set (``sobol``) spreads the K draws evenly over it:
 
-* one scrambled Sobol point set ``u_1..u_K`` in ``[0, 1)^2``;
+* one scrambled Sobol point set ``u_1..u_K`` in ``[0, 1)^d`` (``d = 2`` for a position's
+  Gaussian, the latent width for a latent);
 * for each row (or group of rows), one uniform shift ``s`` (Cranley-Patterson), so
   the row's points are ``(u_k + s) mod 1``;
 * mapped through the standard normal quantile function.
 
-Each shifted point is uniform on the unit square, so each single draw is exactly
+Each shifted point is uniform on the unit cube, so each single draw is exactly
 ``N(0, I)``: every sample still follows the predicted distribution, and only the
 K samples' dependence on one another changes.
 """
@@ -39,15 +40,17 @@ def normal_draws(
     generator: torch.Generator | None = None,
     kind: str = "iid",
     device: torch.device | str | None = None,
+    dim: int = 2,
 ) -> Tensor:
-    """``(n, k, 2)`` standard normal draws: ``k`` per row, independent (``iid``) or a
+    """``(n, k, dim)`` standard normal draws: ``k`` per row, independent (``iid``) or a
     randomly shifted Sobol set (``sobol``, see the module).  Float32."""
     if kind == "iid":
-        return torch.randn(n, k, 2, generator=generator, device=device)
+        return torch.randn(n, k, dim, generator=generator, device=device)
     if kind != "sobol":
         raise ValueError(f"draws must be one of {', '.join(DRAWS)}, got {kind!r}")
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator, device=device).item())
-    points = torch.quasirandom.SobolEngine(2, scramble=True, seed=seed).draw(k, dtype=torch.float64)
-    shift = torch.rand(n, 1, 2, generator=generator, device=device, dtype=torch.float64)
+    engine = torch.quasirandom.SobolEngine(dim, scramble=True, seed=seed)
+    points = engine.draw(k, dtype=torch.float64)
+    shift = torch.rand(n, 1, dim, generator=generator, device=device, dtype=torch.float64)
     u = torch.remainder(points.to(shift.device)[None] + shift, 1.0).clamp(_EDGE, 1 - _EDGE)
     return torch.special.ndtri(u).float()
