@@ -136,8 +136,8 @@ def summarise(entries: dict[str, list[dict]], cv: list[dict], scenes: list[str])
     lines = [
         "| model | scene | epochs | val ADE | ADE | FDE | minADE@K | minFDE@K | "
         "joint minADE@K | joint minFDE@K | K | coll. pred-pred % | "
-        "coll. best-of-K pred-pred % | train min |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "coll. best-of-K pred-pred % | coll. samples pred-pred % | train min |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     rows = [("cv", [e for e in cv if e["split"] in scenes or e["split"] == "average"])]
     rows += list(entries.items())
@@ -145,6 +145,7 @@ def summarise(entries: dict[str, list[dict]], cv: list[dict], scenes: list[str])
         for e in items:
             m = e["metrics"]
             best = m.get("collision_rate_best_of_k", {}).get("pred_pred")
+            drawn = m.get("collision_rate_samples", {}).get("pred_pred")
             coll = m["collision_rate"]["pred_pred"]
             train_min = e.get("timing", {}).get("train_s")
             lines.append(
@@ -154,6 +155,7 @@ def summarise(entries: dict[str, list[dict]], cv: list[dict], scenes: list[str])
                 f"{_fmt(m.get('joint_min_ade'))} | {_fmt(m.get('joint_min_fde'))} | "
                 f"{m.get('k', '-')} | {_fmt(None if coll is None else 100 * coll)} | "
                 f"{_fmt(None if best is None else 100 * best)} | "
+                f"{_fmt(None if drawn is None else 100 * drawn)} | "
                 f"{'-' if train_min is None else f'{train_min / 60:.1f}'} |"
             )
     return "\n".join(lines) + "\n"
