@@ -26,7 +26,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from cftraj.io import write_json_atomic
+from cftraj.errors import CftrajError
+from cftraj.io import atomic_path, folder_lock, write_json_atomic
 from cftraj.train.logs import read_curves
 from cftraj.train.run import parse_duration
 from cftraj.train.schedule import last_third_improvement
@@ -160,8 +161,16 @@ def main() -> None:
     )
     ap.add_argument("--summary-only", action="store_true", help="summarise finished runs")
     args = ap.parse_args()
+    try:
+        with folder_lock(args.out, "a convergence study"):
+            study(args)
+    except CftrajError as e:
+        sys.exit(f"error: {e}")
+
+
+def study(args: argparse.Namespace) -> None:
+    """Train (or resume) the runs and write the summaries and the figure."""
     models = [m.strip() for m in args.models.split(",") if m.strip()]
-    args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if not args.summary_only:
         first = [m for m in models if m == "teacher"]
@@ -181,7 +190,8 @@ def main() -> None:
         args.out / "summary.json",
         {"command": " ".join(sys.argv), "wall_s": round(time.perf_counter() - t0), "runs": rows},
     )
-    (args.out / "summary.md").write_text(markdown(rows))
+    with atomic_path(args.out / "summary.md") as tmp:
+        tmp.write_text(markdown(rows))
     # The trajectory models on one figure, by validation ADE (the teacher logs none).
     drawn = [m for m in models if "val_ade" in read_curves(args.out / m).val]
     if drawn:

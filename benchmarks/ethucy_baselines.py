@@ -34,7 +34,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from cftraj.data.registry import get_dataset
-from cftraj.io import atomic_path, write_json_atomic
+from cftraj.errors import CftrajError
+from cftraj.io import atomic_path, folder_lock, write_json_atomic
 from cftraj.results import average_results
 
 MODELS = ("s-gan", "cs-lstm", "s-lstm", "v-lstm", "vae", "cf-lstm")
@@ -178,7 +179,15 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time")
     ap.add_argument("--threads", type=int, default=1, help="intra-op threads per run")
     args = ap.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        with folder_lock(args.out, "an ETH/UCY benchmark"):
+            run_all(args, scenes)
+    except CftrajError as e:
+        sys.exit(f"error: {e}")
+
+
+def run_all(args: argparse.Namespace, scenes: tuple[str, ...]) -> None:
+    """Train and evaluate every model on every scene, then write the summaries."""
     jobs = [(m, s) for m in args.models for s in args.scenes]
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -246,3 +247,57 @@ def test_commands_refuse_bad_outputs_in_one_line(
     assert "ADE" not in captured.out  # refused before the work, not after it
     assert afile.read_text() == "not a folder" and csv.read_text() == tracks
     assert fifo.is_fifo() and folder.is_dir()
+
+
+def test_folder_lock_refuses_a_second_writer(tmp_path: Path) -> None:
+    from cftraj.io import LOCK_FILE, folder_lock
+
+    run = tmp_path / "runs" / "a"
+    with folder_lock(run, "a training run") as held:
+        assert held == run and (run / LOCK_FILE).read_text() == str(os.getpid())
+        with pytest.raises(CftrajError, match=rf"{run}: process {os.getpid()} is already writing"):
+            with folder_lock(run, "a training run"):
+                pass
+        # Another process is refused too, with the holder named.
+        code = (
+            "import sys; from cftraj.io import folder_lock\n"
+            "from cftraj.errors import CftrajError\n"
+            "try:\n    folder_lock(sys.argv[1]).__enter__()\n"
+            "except CftrajError as e:\n    print(e); sys.exit(3)\n"
+        )
+        child = subprocess.run(
+            [sys.executable, "-c", code, str(run)], capture_output=True, text=True, check=False
+        )
+        assert child.returncode == 3 and f"process {os.getpid()}" in child.stdout
+        (run / "config.yaml").write_text("x")
+    # Released: the lock file is gone, what was written stays, and it can be held again.
+    assert sorted(p.name for p in run.iterdir()) == ["config.yaml"]
+    with folder_lock(run):
+        pass
+    assert (run / "config.yaml").is_file()
+
+
+def test_folder_lock_leaves_no_folder_it_created_empty(tmp_path: Path) -> None:
+    from cftraj.io import folder_lock
+
+    with pytest.raises(ValueError, match="failed start"):
+        with folder_lock(tmp_path / "new"):
+            raise ValueError("failed start")
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(CftrajError, match="is a file, not a folder"):
+        with folder_lock(tmp_path / "file" / "run"):
+            pass
+
+
+def test_a_killed_holder_leaves_no_stale_lock(tmp_path: Path) -> None:
+    from cftraj.io import folder_lock
+
+    code = (
+        "import os, sys; from cftraj.io import folder_lock\n"
+        "folder_lock(sys.argv[1]).__enter__(); os._exit(9)\n"  # dies holding it
+    )
+    child = subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=False)
+    assert child.returncode == 9
+    with folder_lock(tmp_path):
+        pass

@@ -4,7 +4,8 @@ An interrupted job therefore never leaves a half-written file under the final na
 Renaming replaces whatever the final name pointed at, so only a regular file (or
 nothing) is ever replaced: :func:`check_output_file` and :func:`check_output_folder`
 refuse anything else before a command starts its work, and :func:`atomic_path` refuses
-it again when it writes.
+it again when it writes.  :func:`folder_lock` keeps two processes from writing one
+output folder at once.
 """
 
 from __future__ import annotations
@@ -88,6 +89,71 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
             p.unlink(missing_ok=True)
             removed.append(p)
     return removed
+
+
+#: The lock file :func:`folder_lock` holds inside the folder it guards.
+LOCK_FILE = ".cftraj.lock"
+
+
+def _lock_holder(path: Path) -> str:
+    try:
+        pid = path.read_text().strip()
+    except OSError:
+        return "another process"
+    return f"process {pid}" if pid.isdigit() else "another process"
+
+
+@contextmanager
+def folder_lock(folder: str | Path, what: str = "the output") -> Iterator[Path]:
+    """Hold ``folder`` for this process while the block runs: a second process (or a
+    second holder in this one) asking for the same folder is refused with a
+    :class:`CftrajError` naming the folder and the holder, instead of both writing
+    into it.  The folder is created if it is missing; on leaving, the lock file is
+    removed, and so is the folder if this call created it and nothing else was written
+    there.  An advisory ``flock`` on :data:`LOCK_FILE`: the kernel drops it when the
+    holder dies, so a killed run leaves no stale lock.  Where ``fcntl`` is missing (not
+    POSIX) the block runs unguarded."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield Path(folder)
+        return
+    folder = Path(folder)
+    created = not folder.exists()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise CftrajError(f"{folder}: {_blocking_file(folder)} is a file, not a folder") from None
+    path = folder / LOCK_FILE
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise CftrajError(
+                f"{folder}: {_lock_holder(path)} is already writing {what} here; wait for "
+                "it to finish, or write to another folder"
+            ) from None
+        try:  # the holder before us may have removed the file between our open and lock
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        yield folder
+    finally:
+        path.unlink(missing_ok=True)  # before unlocking: a waiter then retries on a new file
+        os.close(fd)
+        if created:
+            try:
+                folder.rmdir()  # only if empty: nothing was written
+            except OSError:
+                pass
 
 
 def write_json_atomic(path: str | Path, data: Any) -> None:

@@ -302,3 +302,21 @@ def test_an_unfinished_run_resumes_with_a_new_budget(
     assert "resuming with a new budget (max_steps 4 -> 8)" in capsys.readouterr().out
     assert json.loads((first / "run.json").read_text())["steps"] == 8
     assert yaml.safe_load((first / "config.yaml").read_text())["train"]["max_steps"] == 8
+
+
+def test_a_second_training_into_a_held_run_folder_is_refused(
+    toy_dataset: DatasetInfo, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cftraj.io import folder_lock
+
+    run = tmp_path / "run"
+    with folder_lock(run, "a training run"):
+        with pytest.raises(CftrajError, match="already writing a training run here"):
+            train("v-lstm", "toy", tmp_path, run, overrides={"train": {"max_epochs": 1}})
+        assert main(["train", "v-lstm", "--dataset", "toy", "--data-dir", str(tmp_path),
+                     "--out", str(run)]) != 0  # fmt: skip
+        assert "already writing a training run" in capsys.readouterr().err
+    # A start that fails leaves no run folder behind (nor its lock).
+    with pytest.raises(CftrajError, match="unknown split"):
+        train("v-lstm", "toy", tmp_path, tmp_path / "bad", split="nope")
+    assert not (tmp_path / "bad").exists()

@@ -20,6 +20,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import signal
 import threading
 import warnings
@@ -34,7 +35,13 @@ import yaml
 from cftraj.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from cftraj.data.registry import get_dataset
 from cftraj.errors import CftrajError
-from cftraj.io import atomic_path, check_writable, remove_stale_temporaries, write_json_atomic
+from cftraj.io import (
+    atomic_path,
+    check_writable,
+    folder_lock,
+    remove_stale_temporaries,
+    write_json_atomic,
+)
 from cftraj.models import build_model, load_model, model_class
 from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, save_model
 from cftraj.provenance import fingerprint, versions
@@ -228,7 +235,52 @@ def train(
     num_nodes: int = 1,
     progress: bool = True,
 ) -> Path:
-    """Train ``model_name`` and return the run folder (see the module docstring)."""
+    """Train ``model_name`` and return the run folder (see the module docstring).
+
+    The run folder is held for the run (:func:`cftraj.io.folder_lock`): a second
+    ``train`` into it while the first runs is refused with a clear error.  The
+    processes a multi-device run starts for its other ranks share their rank 0's hold.
+    """
+    kwargs = {
+        "split": split,
+        "config_file": config_file,
+        "overrides": overrides,
+        "teacher": teacher,
+        "accelerator": accelerator,
+        "devices": devices,
+        "strategy": strategy,
+        "num_nodes": num_nodes,
+        "progress": progress,
+    }
+    if _launched_rank():
+        return _train(model_name, dataset, data_dir, Path(out), **kwargs)
+    check_writable(Path(out) / "config.yaml", RUN_DIR_BYTES, "a training run")
+    with folder_lock(out, "a training run"):
+        return _train(model_name, dataset, data_dir, Path(out), **kwargs)
+
+
+def _launched_rank() -> bool:
+    """Whether this process is a rank other than 0 that a multi-device launcher started
+    (Lightning sets these for the processes it starts)."""
+    return any(int(os.environ.get(k, "0") or 0) != 0 for k in ("LOCAL_RANK", "NODE_RANK", "RANK"))
+
+
+def _train(
+    model_name: str,
+    dataset: str,
+    data_dir: str | Path,
+    out: Path,
+    *,
+    split: str | None,
+    config_file: str | Path | None,
+    overrides: dict[str, Any] | None,
+    teacher: str | Path | None,
+    accelerator: str,
+    devices: int | str,
+    strategy: str,
+    num_nodes: int,
+    progress: bool,
+) -> Path:
     import lightning.pytorch as pl
     from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint, WeightAveraging
     from lightning.pytorch.loggers import CSVLogger
