@@ -42,6 +42,7 @@ def test_two_processes_metrics_agree_with_one(tmp_path: Path, toy_dataset: Datas
     argv = [sys.executable, str(LAUNCH), "train", "v-lstm", "--dataset", "toy"]
     argv += ["--data-dir", str(tmp_path), "--out", str(run), "--max-epochs", "2"]
     argv += ["--set", "train.batch_size=8", "--set", "model.hidden_dim=32"]
+    argv += ["--set", "train.val_every_steps=null"]  # once per epoch, not the packaged steps
     argv += ["--accelerator", "cpu", "--devices", "2", "--strategy", "ddp"]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
