@@ -184,7 +184,7 @@ class VAE(SocialLSTM):
         eps = normal_draws(n, cfg.eval_samples, gen, cfg.eval_draws, gen.device, dim=cfg.z_dim)
         if window:
             eps = eps[batch.window]
-        return eps * cfg.eval_spread if cfg.eval_spread != 1 else eps
+        return eps * cfg.eval_spread
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None and out.mean is not None
