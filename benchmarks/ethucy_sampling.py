@@ -30,19 +30,12 @@ import torch
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits, set_sampling
 from cftraj.io import atomic_path, write_json_atomic
-from cftraj.models import create_predictor, load_predictor
 from cftraj.results import average_results
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _ethucy_runs import trained_predictor  # noqa: E402
+
 DESIGNS = (("agent", "iid"), ("window", "iid"), ("agent", "sobol"), ("window", "sobol"))
-
-
-def _predictor(model: str, scene: str, runs: list[Path]):  # noqa: ANN202
-    if model == "cv-sampled":
-        return create_predictor("cv-sampled")
-    for root in runs:
-        if (root / model / scene / "model.safetensors").is_file():
-            return load_predictor(root / model / scene)
-    sys.exit(f"no trained {model} for {scene} under {', '.join(map(str, runs))}")
 
 
 def _designs(
@@ -119,7 +112,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 entries = []
                 for scene in scenes:
-                    predictor = _predictor(model, scene, args.runs)
+                    predictor = trained_predictor(model, scene, args.runs)
                     set_sampling(predictor, spread, coupling, None if model == "s-gan" else draws)
                     entries += evaluate_splits(
                         predictor, info, args.data_dir, [scene], samples=args.samples, part=part

@@ -30,8 +30,10 @@ import torch
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
-from cftraj.models import create_predictor, load_predictor
 from cftraj.results import average_results
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _ethucy_runs import trained_predictor  # noqa: E402
 
 #: ``None``: no selection (``joint_samples`` 0), the network's mean.
 Setting = tuple[float, float] | None
@@ -41,20 +43,15 @@ def _evaluate(args: argparse.Namespace, setting: Setting | str, part: str) -> di
     info = get_dataset("ethucy")
     entries = []
     for scene in info.splits:
-        if setting == "cv":
-            predictor = create_predictor("cv")
-        else:
-            run = args.runs / args.model / scene
-            if not (run / "model.safetensors").is_file():
-                sys.exit(f"no trained {args.model} for {scene} under {args.runs}")
-            predictor = load_predictor(run)
+        predictor = trained_predictor("cv" if setting == "cv" else args.model, scene, [args.runs])
+        if setting != "cv":
             cfg = predictor.config
             cfg.eval_samples = 0
             if setting is None:
                 cfg.joint_samples = 0
             else:
                 if cfg.joint_samples == 0:
-                    sys.exit(f"{run}: the model has no joint selection (joint_samples 0)")
+                    sys.exit(f"{args.model} for {scene}: no joint selection (joint_samples 0)")
                 cfg.joint_spread, cfg.joint_collision_weight = setting
         entries += evaluate_splits(predictor, info, args.data_dir, [scene], part=part)
     return average_results(entries)["metrics"]

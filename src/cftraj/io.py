@@ -30,12 +30,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     onto ``path``, on any error it is removed."""
     path = Path(path)
     _refuse_non_regular(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise CftrajError(
-            f"{path}: {_blocking_file(path.parent)} is a file, not a folder"
-        ) from None
+    _make_folder(path.parent, path)
     # The writer's process id is in the name so that a later run can tell a file left
     # by a killed writer from one being written right now (remove_stale_temporaries).
     prefix = f".{path.name}.pid{os.getpid()}."
@@ -120,10 +115,7 @@ def folder_lock(folder: str | Path, what: str = "the output") -> Iterator[Path]:
         return
     folder = Path(folder)
     created = not folder.exists()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise CftrajError(f"{folder}: {_blocking_file(folder)} is a file, not a folder") from None
+    _make_folder(folder, folder)
     path = folder / LOCK_FILE
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -233,6 +225,15 @@ def _refuse_non_regular(path: Path) -> None:
         f"{path}: is {_kind(st.st_mode)}, not a regular file; refusing to replace it "
         "(outputs are written to a new file and renamed onto the path)"
     )
+
+
+def _make_folder(folder: Path, what: Path) -> None:
+    """``folder`` and its parents created where missing; a file in the way is a
+    :class:`CftrajError` naming ``what`` and that file."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise CftrajError(f"{what}: {_blocking_file(folder)} is a file, not a folder") from None
 
 
 def _blocking_file(folder: Path) -> Path:
