@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 
 from cftraj.data.registry import get_dataset
-from cftraj.evaluate import evaluate_splits
+from cftraj.evaluate import evaluate_splits, set_selection
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.results import average_results
 
@@ -50,9 +50,7 @@ def _evaluate(args: argparse.Namespace, setting: Setting | str, part: str) -> di
             if setting is None:
                 cfg.joint_samples = 0
             else:
-                if cfg.joint_samples == 0:
-                    sys.exit(f"{args.model} for {scene}: no joint selection (joint_samples 0)")
-                cfg.joint_spread, cfg.joint_collision_weight = setting
+                set_selection(predictor, *setting)
         entries += evaluate_splits(predictor, info, args.data_dir, [scene], part=part)
     return average_results(entries)["metrics"]
 

@@ -112,6 +112,10 @@ def test_cli_evaluate_writes_schema(tmp_path: Path, capsys: pytest.CaptureFixtur
             ["--model", "cv", "--dataset", "ethucy", "--data-dir", ".", "--sample-spread", "2"],
             "apply to cv-sampled, s-gan (coupling) and the models that sample",
         ),
+        (
+            ["--model", "cv", "--dataset", "ethucy", "--data-dir", ".", "--joint-spread", "0.2"],
+            "apply to a model with test-time joint selection",
+        ),
     ],
 )
 def test_cli_errors_are_one_line(
@@ -244,3 +248,30 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
     )
     with pytest.raises(CftrajError, match="part must be test or val"):
         evaluate_splits(create_predictor("cv"), toy_dataset, tmp_path, ["main"], part="train")
+
+
+def test_selection_settings_reach_the_model_or_are_refused() -> None:
+    from cftraj.errors import CftrajError
+    from cftraj.evaluate import set_selection
+    from cftraj.models import build_model
+    from cftraj.models.learned import ModelContext
+
+    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
+    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.1})
+    model = build_model("v-lstm", {"hidden_dim": 8, "joint_samples": 8}, ctx)
+    set_selection(model, 0.5, 3.0)
+    assert (model.config.joint_spread, model.config.joint_collision_weight) == (0.5, 3.0)
+    set_selection(model, None, None)  # leaves them as they are
+    assert (model.config.joint_spread, model.config.joint_collision_weight) == (0.5, 3.0)
+    set_selection(model, weight=0.0)  # free collisions: a legal setting
+    assert model.config.joint_spread == 0.5 and model.config.joint_collision_weight == 0.0
+    with pytest.raises(CftrajError, match="--joint-spread must be > 0"):
+        set_selection(model, 0.0)
+    with pytest.raises(CftrajError, match="--joint-weight must be >= 0"):
+        set_selection(model, weight=-1.0)
+    plain = build_model("v-lstm", {"hidden_dim": 8}, ctx)
+    with pytest.raises(CftrajError, match="v-lstm has none"):
+        set_selection(plain, 0.5)
+    with pytest.raises(CftrajError, match="cv has none"):
+        set_selection(create_predictor("cv"), weight=1.0)
+    set_selection(create_predictor("cv"))  # nothing asked, nothing refused

@@ -349,6 +349,36 @@ def set_sampling(
         setattr(target, attrs[option], value)
 
 
+def set_selection(
+    predictor: Predictor, spread: float | None = None, weight: float | None = None
+) -> None:
+    """The test-time joint selection's settings of a model that has one (its config's
+    ``joint_samples`` > 0, the packaged CF-LSTM): ``spread`` scales the candidate joint
+    samples' draws (``joint_spread``), ``weight`` is the cost of one colliding agent
+    (``joint_collision_weight``).  ``None`` leaves a setting as it is.
+
+    Raises:
+        CftrajError: a setting given for a model without the selection, or a bad value.
+    """
+    if spread is None and weight is None:
+        return
+    if spread is not None and not spread > 0:
+        raise CftrajError(f"--joint-spread must be > 0, got {spread}")
+    if weight is not None and not weight >= 0:
+        raise CftrajError(f"--joint-weight must be >= 0, got {weight}")
+    config = getattr(predictor, "config", None)
+    if getattr(config, "joint_samples", 0) <= 0:
+        name = predictor.name or type(predictor).__name__
+        raise CftrajError(
+            f"--joint-spread and --joint-weight apply to a model with test-time joint "
+            f"selection (config joint_samples > 0, e.g. the packaged cf-lstm); {name} has none"
+        )
+    if spread is not None:
+        config.joint_spread = spread
+    if weight is not None:
+        config.joint_collision_weight = weight
+
+
 def evaluate_splits(
     predictor: Predictor,
     info: DatasetInfo,

@@ -63,6 +63,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "that covers the distribution evenly (each draw still exactly Gaussian; eval_draws)",
     )
     p.add_argument(
+        "--joint-spread",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the test-time joint selection's candidate spread, for a model that has one "
+        "(its config's joint_spread; the packaged cf-lstm: 0.25)",
+    )
+    p.add_argument(
+        "--joint-weight",
+        type=float,
+        default=None,
+        metavar="W",
+        help="the joint selection's cost of one colliding agent against the candidates' "
+        "log-likelihood (its config's joint_collision_weight; the packaged cf-lstm: 2)",
+    )
+    p.add_argument(
         "--part",
         choices=("test", "val"),
         default="test",
@@ -74,7 +90,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cftraj.data.registry import get_dataset
-    from cftraj.evaluate import evaluate_splits, set_sampling
+    from cftraj.evaluate import evaluate_splits, set_sampling, set_selection
     from cftraj.models import get_predictor
     from cftraj.progress import progress_bar
     from cftraj.results import with_averages
@@ -97,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         raise CftrajError(f"{args.data_dir}: no such file or folder")
     predictor = get_predictor(args.model, args.checkpoint, args.pretrained)
     set_sampling(predictor, args.sample_spread, args.sample_coupling, args.sample_draws)
+    set_selection(predictor, args.joint_spread, args.joint_weight)
     name = predictor.name or args.model
     entries = evaluate_splits(
         predictor,
