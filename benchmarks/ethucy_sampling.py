@@ -3,13 +3,17 @@ agent and joint, and the joint samples' collision rate, for each sampling design
 
     python benchmarks/ethucy_sampling.py --runs /tmp/eth_cf --out /tmp/eth_sampling \
         [--models cf-lstm cv-sampled s-gan] [--parts val test] [--samples 20] \
-        [--designs window:sobol ...] [--spreads 0.8 1.0 ...]
+        [--designs window:sobol ...] [--spreads 0.8 1.0 ...] \
+        [--shapes gaussian polar] [--means selected network]
 
 A design is a coupling (``agent``: independent draws per agent; ``window``: a window's
 agents share them), a draw (``iid`` or ``sobol``) and a spread (a factor on the draws:
-``--sample-spread``; S-GAN takes none); see docs/baselines.md, *How the samples are
-drawn*.  Each model is evaluated on each scene with each design it takes
-(S-GAN: the couplings only), on the validation windows of the split's training scenes
+``--sample-spread``; S-GAN takes none), and for the models that sample their predicted
+Gaussians a shape (``gaussian``, or ``polar``: the mean's motion turned and stretched)
+and the mean drawn around (the joint selection's ``selected``, or the ``network``'s
+own); see docs/baselines.md, *How the samples are drawn*.  Each model is evaluated
+on each scene with each design it takes (S-GAN: the couplings only), on the
+validation windows of the split's training scenes
 (``val``, where a design is chosen) and on the test scene (``test``).  Trained models
 come from ``RUNS/MODEL/SCENE`` (``benchmarks/ethucy_baselines.py``'s layout; several
 ``--runs`` folders are searched in order); ``cv-sampled`` needs none.  The five scenes'
@@ -38,12 +42,26 @@ from _ethucy_runs import trained_predictor  # noqa: E402
 DESIGNS = (("agent", "iid"), ("window", "iid"), ("agent", "sobol"), ("window", "sobol"))
 
 
-def _designs(
-    model: str, designs: tuple[tuple[str, str], ...], spreads: list[float]
-) -> list[tuple[str, str, float | None]]:
+#: The models whose samples are their predicted Gaussians': they also take a shape and
+#: the mean drawn around (``--sample-shape``, ``--sample-mean``).
+GAUSSIAN_MODELS = ("cf-lstm", "cs-lstm", "v-lstm", "s-lstm")
+
+
+def _designs(model: str, args: argparse.Namespace) -> list[dict]:
     if model == "s-gan":  # its own noise: the couplings only
-        return [(c, "iid", None) for c in dict.fromkeys(c for c, _ in designs)]
-    return [(c, d, s) for c, d in designs for s in spreads]
+        couplings = dict.fromkeys(c for c, _ in args.designs)
+        return [{"coupling": c, "draws": "iid", "spread": None} for c in couplings]
+    designs = [
+        {"coupling": c, "draws": d, "spread": s} for c, d in args.designs for s in args.spreads
+    ]
+    if model not in GAUSSIAN_MODELS:
+        return designs
+    return [
+        {**design, "shape": shape, "mean": mean}
+        for design in designs
+        for shape in args.shapes
+        for mean in args.means
+    ]
 
 
 def _design(text: str) -> tuple[str, str]:
@@ -61,9 +79,11 @@ def _score(entry: dict) -> float:
 def _row(entry: dict) -> str:
     m = entry["average"]["metrics"]
     spread = "-" if entry["spread"] is None else f"{entry['spread']:g}"
+    shape = entry.get("shape") or "-"
+    mean = entry.get("mean") or "-"
     return (
         f"| {entry['model']} | {entry['part']} | {entry['coupling']} | {entry['draws']} | "
-        f"{spread} | {m['min_ade']:.3f} / {m['min_fde']:.3f} | "
+        f"{spread} | {shape} | {mean} | {m['min_ade']:.3f} / {m['min_fde']:.3f} | "
         f"{m['joint_min_ade']:.3f} / {m['joint_min_fde']:.3f} | "
         f"{100 * m['collision_rate_samples']['pred_pred']:.2f} |"
     )
@@ -71,16 +91,16 @@ def _row(entry: dict) -> str:
 
 def _chosen(results: list[dict], header: str) -> str:
     """Each model's design with the least validation score, and its test row."""
-    key = ("model", "coupling", "draws", "spread")
-    test = {tuple(r[k] for k in key): r for r in results if r["part"] == "test"}
+    key = ("model", "coupling", "draws", "spread", "shape", "mean")
+    test = {tuple(r.get(k) for k in key): r for r in results if r["part"] == "test"}
     rows = []
     for model in dict.fromkeys(r["model"] for r in results):
         val = [r for r in results if r["model"] == model and r["part"] == "val"]
         if val:
             best = min(val, key=_score)
             rows.append(_row(best))
-            if tuple(best[k] for k in key) in test:
-                rows.append(_row(test[tuple(best[k] for k in key)]))
+            if tuple(best.get(k) for k in key) in test:
+                rows.append(_row(test[tuple(best.get(k) for k in key)]))
     if not rows:
         return ""
     title = "\nChosen on validation (least per-agent + joint minADE), with its test numbers:\n\n"
@@ -99,6 +119,20 @@ def main() -> None:
         "--designs", nargs="+", type=_design, default=list(DESIGNS), help="COUPLING:DRAWS"
     )
     ap.add_argument("--spreads", nargs="+", type=float, default=[1.0])
+    ap.add_argument(
+        "--shapes",
+        nargs="+",
+        choices=("gaussian", "polar"),
+        default=["gaussian"],
+        help="the Gaussian models' sample shapes (--sample-shape)",
+    )
+    ap.add_argument(
+        "--means",
+        nargs="+",
+        choices=("selected", "network"),
+        default=["selected"],
+        help="the means the Gaussian models' samples are drawn around (--sample-mean)",
+    )
     args = ap.parse_args()
     if any(not s > 0 for s in args.spreads):
         ap.error("--spreads must be > 0")
@@ -108,23 +142,30 @@ def main() -> None:
     results, lines = [], []
     for model in args.models:
         for part in args.parts:
-            for coupling, draws, spread in _designs(model, tuple(args.designs), args.spreads):
+            for design in _designs(model, args):
                 t0 = time.perf_counter()
                 entries = []
                 for scene in scenes:
                     predictor = trained_predictor(model, scene, args.runs)
-                    set_sampling(predictor, spread, coupling, None if model == "s-gan" else draws)
+                    set_sampling(
+                        predictor,
+                        design["spread"],
+                        design["coupling"],
+                        None if model == "s-gan" else design["draws"],
+                        design.get("shape"),
+                        design.get("mean"),
+                    )
                     entries += evaluate_splits(
                         predictor, info, args.data_dir, [scene], samples=args.samples, part=part
                     )
-                design = {"model": model, "part": part, "coupling": coupling, "draws": draws}
-                entry = {**design, "spread": spread, "scenes": entries}
+                entry = {"model": model, "part": part, **design, "scenes": entries}
                 results.append({**entry, "average": average_results(entries)})
                 lines.append(_row(results[-1]))
                 print(f"{lines[-1]}  ({time.perf_counter() - t0:.0f} s)", flush=True)
     header = (
-        f"| model | part | coupling | draws | spread | best of {args.samples} per agent | "
-        f"best of {args.samples} joint | samples % |\n|---|---|---|---|---|---:|---:|---:|\n"
+        f"| model | part | coupling | draws | spread | shape | around | best of {args.samples} "
+        f"per agent | best of {args.samples} joint | samples % |\n"
+        "|---|---|---|---|---|---|---|---:|---:|---:|\n"
     )
     write_json_atomic(args.out / "sampling.json", results)
     with atomic_path(args.out / "sampling.md") as tmp:

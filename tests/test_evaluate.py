@@ -226,11 +226,23 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
         set_sampling(model, draws="halton")
     set_sampling(model, draws="sobol")
     assert model.config.eval_draws == "sobol" and model.config.eval_spread == 0.5
+    set_sampling(model, shape="polar", mean="network")
+    assert (model.config.eval_shape, model.config.eval_mean) == ("polar", "network")
+    with pytest.raises(CftrajError, match="gaussian or polar"):
+        set_sampling(model, shape="curved")
+    with pytest.raises(CftrajError, match="selected or network"):
+        set_sampling(model, mean="median")
     sampled = create_predictor("cv-sampled")
     set_sampling(sampled, coupling="window", draws="sobol")
     assert (sampled.coupling, sampled.draws) == ("window", "sobol")
     set_sampling(sampled, 0.5)
     assert sampled.spread == 0.5 and sampled.coupling == "window"
+    with pytest.raises(CftrajError, match="always turns and scales constant velocity"):
+        set_sampling(sampled, shape="gaussian")
+    vae = build_model("vae", {"hidden_dim": 8}, ctx)
+    set_sampling(vae, 0.5)
+    with pytest.raises(CftrajError, match="--sample-mean: vae samples its latent"):
+        set_sampling(vae, mean="network")
     gan = build_model("s-gan", {"encoder_dim": 8, "decoder_dim": 8, "noise_dim": 2}, ctx)
     set_sampling(gan, coupling="window")
     assert gan.config.noise_mix == "window"

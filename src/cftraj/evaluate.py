@@ -57,6 +57,7 @@ from cftraj.metrics import (
 )
 from cftraj.models.base import Prediction, Predictor, check_prediction
 from cftraj.models.components import COUPLINGS, DRAWS, sample_collisions
+from cftraj.models.social import EVAL_MEANS, EVAL_SHAPES
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 
@@ -292,6 +293,8 @@ def set_sampling(
     spread: float | None = None,
     coupling: str | None = None,
     draws: str | None = None,
+    shape: str | None = None,
+    mean: str | None = None,
 ) -> None:
     """How a model that samples draws its samples, for the models that take these
     settings: ``spread`` scales the standard normal draws of the models that sample their
@@ -301,16 +304,22 @@ def set_sampling(
     or ``sobol``) whether a row's draws are independent or stratified
     (:func:`cftraj.models.components.normal_draws`): those models' ``eval_coupling`` and
     ``eval_draws``, ``cv-sampled``'s ``coupling`` and ``draws``, and S-GAN's
-    ``noise_mix`` (coupling only).  ``None`` leaves a setting as it is.
+    ``noise_mix`` (coupling only).  ``shape`` (``gaussian`` or ``polar``) and ``mean``
+    (``selected`` or ``network``) are the Gaussian models' ``eval_shape`` and
+    ``eval_mean`` (:class:`~cftraj.models.social.SocialLSTMConfig`).  ``None`` leaves a
+    setting as it is.
 
     Raises:
         CftrajError: a setting given for a model without it, or a bad value.
     """
-    asked = {
-        option: value
-        for option, value in (("spread", spread), ("coupling", coupling), ("draws", draws))
-        if value is not None
-    }
+    options = (
+        ("spread", spread),
+        ("coupling", coupling),
+        ("draws", draws),
+        ("shape", shape),
+        ("mean", mean),
+    )
+    asked = {option: value for option, value in options if value is not None}
     if not asked:
         return
     if spread is not None and not spread > 0:
@@ -319,6 +328,10 @@ def set_sampling(
         raise CftrajError(f"--sample-coupling must be agent or window, got {coupling!r}")
     if draws is not None and draws not in DRAWS:
         raise CftrajError(f"--sample-draws must be one of {', '.join(DRAWS)}, got {draws!r}")
+    if shape is not None and shape not in EVAL_SHAPES:
+        raise CftrajError(f"--sample-shape must be gaussian or polar, got {shape!r}")
+    if mean is not None and mean not in EVAL_MEANS:
+        raise CftrajError(f"--sample-mean must be selected or network, got {mean!r}")
     name = predictor.name or type(predictor).__name__
     config = getattr(predictor, "config", None)
     # Per kind of model: the object set, its attribute for each option it takes, and
@@ -326,8 +339,12 @@ def set_sampling(
     if config is not None and hasattr(config, "eval_spread"):
         target, why = config, ""
         attrs = {"spread": "eval_spread", "coupling": "eval_coupling", "draws": "eval_draws"}
+        if hasattr(predictor, "latent_draws"):  # the VAE: its samples are its decoder's
+            why = f"{name} samples its latent, not its Gaussians"
+        else:
+            attrs |= {"shape": "eval_shape", "mean": "eval_mean"}
     elif config is None and hasattr(predictor, "coupling") and hasattr(predictor, "draws"):
-        target, why = predictor, ""
+        target, why = predictor, f"{name} always turns and scales constant velocity"
         attrs = {"spread": "spread", "coupling": "coupling", "draws": "draws"}
     elif config is not None and hasattr(config, "noise_mix"):
         target, attrs = config, {"coupling": "noise_mix"}

@@ -63,6 +63,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "that covers the distribution evenly (each draw still exactly Gaussian; eval_draws)",
     )
     p.add_argument(
+        "--sample-shape",
+        choices=("gaussian", "polar"),
+        default=None,
+        help="the Gaussian models' samples as their Gaussians' (gaussian) or as the mean's "
+        "own motion turned and stretched by spreads read off them (polar; eval_shape)",
+    )
+    p.add_argument(
+        "--sample-mean",
+        choices=("selected", "network"),
+        default=None,
+        help="draw those samples around the joint selection's choice (selected) or the "
+        "network's own mean (network; eval_mean)",
+    )
+    p.add_argument(
         "--joint-spread",
         type=float,
         default=None,
@@ -112,7 +126,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.data_dir.exists():
         raise CftrajError(f"{args.data_dir}: no such file or folder")
     predictor = get_predictor(args.model, args.checkpoint, args.pretrained)
-    set_sampling(predictor, args.sample_spread, args.sample_coupling, args.sample_draws)
+    set_sampling(
+        predictor,
+        args.sample_spread,
+        args.sample_coupling,
+        args.sample_draws,
+        args.sample_shape,
+        args.sample_mean,
+    )
     set_selection(predictor, args.joint_spread, args.joint_weight)
     name = predictor.name or args.model
     entries = evaluate_splits(

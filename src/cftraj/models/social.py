@@ -46,8 +46,14 @@ from cftraj.models.components import (
     last_heading,
     nce_locations,
     occupied_variant,
+    polar_samples,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
+
+#: How the evaluation samples of the predicted Gaussians are shaped (``eval_shape``),
+#: and the mean they are drawn around (``eval_mean``).
+EVAL_SHAPES: tuple[str, ...] = ("gaussian", "polar")
+EVAL_MEANS: tuple[str, ...] = ("selected", "network")
 
 
 @dataclass
@@ -104,6 +110,16 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             randomly shifted Sobol set: each draw is still exactly standard normal, and
             the K draws of a row cover the Gaussian evenly;
             :mod:`cftraj.models.components.draws`, ``cftraj evaluate --sample-draws``).
+        eval_shape: ``gaussian`` (those samples are the predicted Gaussians' coherent
+            samples, :func:`~cftraj.models.components.coherent_samples`) or ``polar``
+            (the mean's own motion turned and stretched, by angle and speed spreads read
+            off its Gaussian at the horizon, as ``cv-sampled`` turns constant velocity:
+            :func:`~cftraj.models.components.polar_samples`; a mean standing still stays
+            still; ``cftraj evaluate --sample-shape``).
+        eval_mean: the mean those samples are drawn around: ``selected`` (the joint
+            selection's choice, the point prediction) or ``network`` (the network's own
+            mean, before the selection moves it away from collisions; the same without a
+            selection; ``cftraj evaluate --sample-mean``).
         joint_samples: at prediction (``predict``, not in training or validation), draw
             this many joint samples of each window
             (the row's own samples where the model has them, else coherent samples of
@@ -167,6 +183,8 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
     eval_spread: float = 1.0
     eval_coupling: Coupling = "agent"
     eval_draws: Draws = "iid"
+    eval_shape: Literal["gaussian", "polar"] = "gaussian"
+    eval_mean: Literal["selected", "network"] = "selected"
     joint_samples: int = 0
     joint_collision_weight: float = 100.0
     joint_spread: float = 1.0
@@ -190,6 +208,10 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             raise ValueError(f"eval_coupling must be agent or window, got {self.eval_coupling!r}")
         if self.eval_draws not in DRAWS:
             raise ValueError(f"eval_draws must be iid or sobol, got {self.eval_draws!r}")
+        if self.eval_shape not in EVAL_SHAPES:
+            raise ValueError(f"eval_shape must be gaussian or polar, got {self.eval_shape!r}")
+        if self.eval_mean not in EVAL_MEANS:
+            raise ValueError(f"eval_mean must be selected or network, got {self.eval_mean!r}")
         if self.joint_samples < 0 or self.joint_collision_weight < 0 or self.joint_spread <= 0:
             raise ValueError(
                 "joint_samples and joint_collision_weight must be >= 0, joint_spread > 0"
@@ -311,23 +333,25 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         (:meth:`select_joint`); with ``eval_samples`` and no samples of the model's own,
         coherent samples of the predicted Gaussians (for best-of-K metrics)."""
         cfg = self.config
+        network = out
         if cfg.joint_samples > 0:
             out = self.select_joint(batch, out)
         if cfg.eval_samples > 0 and out.samples is None and out.gaussian is not None:
-            gen = torch.Generator(device=out.gaussian.device)
+            around = (network if cfg.eval_mean == "network" else out).gaussian
+            assert around is not None
+            gen = torch.Generator(device=around.device)
             first = int(batch.window_index[0]) if batch.num_windows else 0
             gen.manual_seed(cfg.joint_seed * 1_000_003 + first + 1)
             window = cfg.eval_coupling == "window"
             groups = (batch.window, batch.num_windows) if window else None
-            samples, _ = coherent_samples(
-                out.gaussian,
-                cfg.eval_samples,
-                gen,
-                spread=cfg.eval_spread,
-                groups=groups,
-                draws=cfg.eval_draws,
-                headings=last_heading(batch) if window else None,
-            )
+            kw = {"spread": cfg.eval_spread, "groups": groups, "draws": cfg.eval_draws}
+            if cfg.eval_shape == "polar":
+                samples, _ = polar_samples(around, batch.hist[:, -1], cfg.eval_samples, gen, **kw)
+            else:
+                headings = last_heading(batch) if window else None
+                samples, _ = coherent_samples(
+                    around, cfg.eval_samples, gen, headings=headings, **kw
+                )
             out = ModelOutput(out.mean, out.gaussian, samples, out.aux)
         return out
 

@@ -11,6 +11,7 @@ from cftraj.models.components import (
     coherent_samples,
     joint_collisions,
     last_heading,
+    polar_samples,
 )
 from cftraj.models.learned import ModelContext
 from tests.models.components._batches import batch_from_rows, random_batch
@@ -160,3 +161,97 @@ def test_heading_frame_draws_keep_the_covariance_and_turn_with_the_agent() -> No
     for off, want in ((off0, cov), (off1, cov2)):
         np.testing.assert_allclose(np.cov(off.numpy().T), want.numpy(), atol=0.05)
         np.testing.assert_allclose(off.mean(0).numpy(), 0.0, atol=0.02)
+
+
+def _straight(length: float, along: float, across: float, steps: int = 4) -> torch.Tensor:
+    """(1, steps, 5) Gaussians of a mean walking straight from the origin, heading 30
+    degrees, ``length`` metres at the last step, with ``along`` / ``across`` spreads
+    there (in the scene's axes)."""
+    theta = np.pi / 6
+    c, s = np.cos(theta), np.sin(theta)
+    t = torch.arange(1, steps + 1, dtype=torch.float64) / steps
+    mean = torch.stack([length * c * t, length * s * t], dim=-1)
+    rot = torch.tensor([[c, -s], [s, c]], dtype=torch.float64)
+    cov = rot @ torch.diag(torch.tensor([along**2, across**2], dtype=torch.float64)) @ rot.T
+    sx, sy = cov[0, 0].sqrt(), cov[1, 1].sqrt()
+    rho = cov[0, 1] / (sx * sy) if along * across > 0 else torch.zeros(())
+    spreads = torch.tensor([float(sx), float(sy), float(rho)], dtype=torch.float64)
+    return torch.cat([mean, (spreads * t[:, None] ** 0).expand(steps, 3)], -1)[None]
+
+
+def test_polar_samples_turn_and_stretch_the_means_motion() -> None:
+    length, along, across = 10.0, 0.05, 0.08
+    g = _straight(length, along, across)
+    last = torch.zeros(1, 2, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(3)
+    samples, score = polar_samples(g, last, 100_000, gen)
+    # Every sample is the mean's path turned and stretched about the last position:
+    # its steps stay on one line through the last position, at the mean's proportions.
+    end = samples[0, :, -1]
+    for step in range(3):
+        frac = (step + 1) / 4
+        torch.testing.assert_close(samples[0, :, step], frac * end)
+    # At the horizon, across and along the mean's motion, the offsets' spreads are the
+    # Gaussian's (to first order: here the spreads are small against the length).
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    rel = end.numpy() - g[0, -1, :2].numpy()
+    a = rel @ np.array([c, s])
+    x = rel @ np.array([-s, c])
+    np.testing.assert_allclose([a.std(), x.std()], [along, across], rtol=0.02)
+    np.testing.assert_allclose([a.mean(), x.mean()], [0.0, 0.0], atol=1e-3)
+    # The score is the draw's log-density, highest for the draw nearest the mean.
+    nearest = int(np.argmin(np.hypot(a, x)))
+    assert float(score[0, nearest]) > float(score[0].quantile(0.99))
+
+
+def test_polar_samples_keep_a_standing_mean_still_and_stay_finite() -> None:
+    still = _straight(0.0, 0.3, 0.3)  # no motion, some spread
+    none = _straight(0.0, 0.0, 0.0)  # no motion, no spread: 0 / 0 nowhere
+    g = torch.cat([still, none])
+    last = torch.tensor([[2.0, -1.0], [0.0, 0.0]], dtype=torch.float64)
+    g[0, :, :2] += last[0]
+    samples, score = polar_samples(g, last, 50, torch.Generator().manual_seed(0))
+    assert torch.isfinite(samples).all() and torch.isfinite(score).all()
+    torch.testing.assert_close(samples, last[:, None, None].expand_as(samples))
+
+
+def test_polar_samples_clip_the_speed_factor_and_share_a_windows_draws() -> None:
+    g = torch.cat([_straight(1.0, 5.0, 0.1), _straight(3.0, 0.3, 0.3)])
+    last = torch.zeros(2, 2, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(1)
+    samples, _ = polar_samples(g, last, 4000, gen, groups=(torch.tensor([0, 0]), 1))
+    # Row 0's speed spread is capped at 1: a factor below 0 is clipped, the sample stands.
+    reach = samples[0, :, -1].norm(dim=-1)
+    assert float((reach == 0).double().mean()) > 0.1 and float(reach.max()) < 6.0
+    # One window: both rows turn by the draw's quantile of their own angle spread.
+    turn0 = torch.atan2(samples[0, :, -1, 1], samples[0, :, -1, 0]) - np.pi / 6
+    turn1 = torch.atan2(samples[1, :, -1, 1], samples[1, :, -1, 0]) - np.pi / 6
+    moving = reach > 0
+    a0, a1 = np.arctan(0.1 / 1.0), np.arctan(0.3 / 3.0)
+    torch.testing.assert_close(turn0[moving] / a0, turn1[moving] / a1)
+
+
+def test_a_models_eval_shape_and_mean_choose_its_samples() -> None:
+    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
+    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.3})
+    torch.manual_seed(0)
+    cfg = {"hidden_dim": 16, "eval_samples": 6, "joint_samples": 16, "joint_collision_weight": 1e3}
+    base = build_model("v-lstm", cfg, ctx).eval()
+    polar = build_model("v-lstm", {**cfg, "eval_shape": "polar"}, ctx).eval()
+    network = build_model("v-lstm", {**cfg, "eval_mean": "network"}, ctx).eval()
+    plain = build_model("v-lstm", {"hidden_dim": 16}, ctx).eval()
+    for m in (polar, network, plain):
+        m.load_state_dict(base.state_dict())
+    # Two crowded windows: agents within a few metres of each other.
+    batch = random_batch(4, [3, 4])
+    batch.hist[:] = batch.hist * 0.1
+    b, p, n, own = (m.predict(batch) for m in (base, polar, network, plain))
+    moved = (b.mean - own.mean).abs().amax(dim=(1, 2)) > 0  # rows the selection moved
+    assert moved.any(), "the constructed scene must make the selection move some rows"
+    gen = torch.Generator().manual_seed(int(batch.window_index[0]) + 1)
+    want, _ = polar_samples(b.gaussian, batch.hist[:, -1], 6, gen)
+    torch.testing.assert_close(p.samples, want)  # around the selected mean, polar
+    gen = torch.Generator().manual_seed(int(batch.window_index[0]) + 1)
+    want, _ = coherent_samples(own.gaussian, 6, gen)
+    torch.testing.assert_close(n.samples, want)  # around the network's own mean
+    torch.testing.assert_close(n.mean, b.mean)  # the point prediction is still the choice

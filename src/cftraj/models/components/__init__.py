@@ -37,6 +37,7 @@ from cftraj.models.components.joint import (
     choose_joint,
     coherent_samples,
     joint_collisions,
+    polar_samples,
     sample_collisions,
 )
 from cftraj.models.components.nce import NCEHeads, nce_locations
@@ -93,6 +94,7 @@ __all__ = [
     "gaussian_to_absolute",
     "grid_pairs",
     "joint_collisions",
+    "polar_samples",
     "last_heading",
     "last_position",
     "nce_locations",

@@ -28,7 +28,13 @@ from cftraj.metrics.collisions import (
 from cftraj.models.components.draws import normal_draws
 from cftraj.models.components.frames import rotate_gaussian, rotate_points
 
-__all__ = ["choose_joint", "coherent_samples", "joint_collisions", "sample_collisions"]
+__all__ = [
+    "choose_joint",
+    "coherent_samples",
+    "joint_collisions",
+    "polar_samples",
+    "sample_collisions",
+]
 
 
 def coherent_samples(
@@ -88,6 +94,65 @@ def coherent_samples(
     if headings is not None:
         offsets = rotate_points(offsets, headings[:, 0], headings[:, 1])
     return gaussian[:, None, :, :2] + offsets, -0.5 * z.square().sum(-1)
+
+
+def polar_samples(
+    gaussian: Tensor,
+    last: Tensor,
+    k: int,
+    generator: torch.Generator | None = None,
+    spread: float = 1.0,
+    groups: tuple[Tensor, int] | None = None,
+    draws: str = "iid",
+) -> tuple[Tensor, Tensor]:
+    """``k`` samples per row that turn and scale the predicted mean's own motion.
+
+    Sample ``k`` of a row is ``last + s * R(theta) (mu_t - last)`` at every step ``t``:
+    the mean's whole path from the last observed position turned by an angle ``theta``
+    and stretched by a speed factor ``s``, with ``theta ~ N(0, a^2)`` and
+    ``s ~ N(1, v^2)`` (clipped at 0) drawn once per sample.  The two spreads are read
+    off the row's own predicted Gaussian at the last step, in the frame of the mean's
+    displacement ``d = mu_F - last``:
+
+        a = atan(sigma_across / |d|),   v = sigma_along / max(|d|, sigma_along)
+
+    so at the horizon the sample's offset across and along the mean's motion has about
+    the Gaussian's standard deviations (exactly, to first order, while they are small
+    against ``|d|``), while a mean that stands still stays still in every sample and
+    the speed factor's spread is at most 1.  This is the shape of ``cv-sampled``'s
+    draws (:class:`~cftraj.models.cv.SampledConstantVelocity`) around the network's
+    mean and with its per-row spreads; unlike :func:`coherent_samples` a row's samples
+    are not exactly Gaussian.  ``spread``, ``groups`` and ``draws`` are as there
+    (``z`` = (angle, speed) standard normal pairs); the scores are ``-|z|^2 / 2``.
+
+    Args:
+        gaussian: ``(N, F, 5)`` ``(mu_x, mu_y, sigma_x, sigma_y, rho)``, metres.
+        last: ``(N, 2)`` the last observed positions, metres.
+
+    Returns:
+        ``(N, k, F, 2)`` samples (metres) and ``(N, k)`` scores.
+    """
+    n = gaussian.shape[0] if groups is None else groups[1]
+    z = normal_draws(n, k, generator, draws, gaussian.device).to(gaussian.dtype)
+    if groups is not None:
+        z = z[groups[0]]
+    z = z * spread
+    path = gaussian[..., :2] - last[:, None]  # (N, F, 2)
+    d = path[:, -1]
+    length = d.norm(dim=-1)
+    safe = length.clamp_min(torch.finfo(d.dtype).tiny)
+    cos = torch.where(length > 0, d[:, 0] / safe, torch.ones_like(length))
+    sin = torch.where(length > 0, d[:, 1] / safe, torch.zeros_like(length))
+    local = rotate_gaussian(gaussian[:, -1:], cos, -sin)[:, 0]  # along, across the motion
+    along, across = local[:, 2], local[:, 3]
+    a = torch.atan2(across, length)
+    v = along / torch.maximum(torch.maximum(length, along), safe)
+    angle = z[..., 0] * a[:, None]
+    scale = (1 + z[..., 1] * v[:, None]).clamp_min(0)
+    c, s = torch.cos(angle)[..., None], torch.sin(angle)[..., None]
+    px, py = path[:, None, :, 0], path[:, None, :, 1]
+    turned = torch.stack([c * px - s * py, s * px + c * py], dim=-1) * scale[..., None, None]
+    return last[:, None, None] + turned, -0.5 * z.square().sum(-1)
 
 
 def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: dict) -> Tensor:
