@@ -4,7 +4,7 @@ agent and joint, and the joint samples' collision rate, for each sampling design
     python benchmarks/ethucy_sampling.py --runs /tmp/eth_cf --out /tmp/eth_sampling \
         [--models cf-lstm cv-sampled s-gan] [--parts val test] [--samples 20] \
         [--designs window:sobol ...] [--spreads 0.8 1.0 ...] \
-        [--shapes gaussian polar] [--means selected network]
+        [--shapes gaussian polar] [--means selected network] [--test-chosen]
 
 A design is a coupling (``agent``: independent draws per agent; ``window``: a window's
 agents share them), a draw (``iid`` or ``sobol``) and a spread (a factor on the draws:
@@ -19,7 +19,8 @@ come from ``RUNS/MODEL/SCENE`` (``benchmarks/ethucy_baselines.py``'s layout; sev
 ``--runs`` folders are searched in order); ``cv-sampled`` needs none.  The five scenes'
 numbers are averaged (the ETH/UCY convention) and written to ``OUT/sampling.json`` and
 ``OUT/sampling.md``, which ends with each model's design chosen on ``val`` (the least
-sum of per-agent and joint minADE) and its ``test`` numbers.
+sum of per-agent and joint minADE) and its ``test`` numbers (``--test-chosen``: the
+only design evaluated on ``test``).
 """
 
 from __future__ import annotations
@@ -120,6 +121,11 @@ def main() -> None:
     )
     ap.add_argument("--spreads", nargs="+", type=float, default=[1.0])
     ap.add_argument(
+        "--test-chosen",
+        action="store_true",
+        help="evaluate on test only each model's design chosen on val (with --parts val test)",
+    )
+    ap.add_argument(
         "--shapes",
         nargs="+",
         choices=("gaussian", "polar"),
@@ -140,28 +146,37 @@ def main() -> None:
     info = get_dataset("ethucy")
     scenes = list(info.splits)
     results, lines = [], []
+
+    def run(model: str, part: str, design: dict) -> None:
+        t0 = time.perf_counter()
+        entries = []
+        for scene in scenes:
+            predictor = trained_predictor(model, scene, args.runs)
+            set_sampling(
+                predictor,
+                design["spread"],
+                design["coupling"],
+                None if model == "s-gan" else design["draws"],
+                design.get("shape"),
+                design.get("mean"),
+            )
+            entries += evaluate_splits(
+                predictor, info, args.data_dir, [scene], samples=args.samples, part=part
+            )
+        entry = {"model": model, "part": part, **design, "scenes": entries}
+        results.append({**entry, "average": average_results(entries)})
+        lines.append(_row(results[-1]))
+        print(f"{lines[-1]}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+
     for model in args.models:
-        for part in args.parts:
-            for design in _designs(model, args):
-                t0 = time.perf_counter()
-                entries = []
-                for scene in scenes:
-                    predictor = trained_predictor(model, scene, args.runs)
-                    set_sampling(
-                        predictor,
-                        design["spread"],
-                        design["coupling"],
-                        None if model == "s-gan" else design["draws"],
-                        design.get("shape"),
-                        design.get("mean"),
-                    )
-                    entries += evaluate_splits(
-                        predictor, info, args.data_dir, [scene], samples=args.samples, part=part
-                    )
-                entry = {"model": model, "part": part, **design, "scenes": entries}
-                results.append({**entry, "average": average_results(entries)})
-                lines.append(_row(results[-1]))
-                print(f"{lines[-1]}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+        designs = _designs(model, args)
+        for part in sorted(set(args.parts), key=("val", "test").index):  # val chooses first
+            if part == "test" and args.test_chosen and "val" in args.parts:
+                val = [r for r in results if r["model"] == model and r["part"] == "val"]
+                best = min(val, key=_score)
+                designs = [{k: best[k] for k in designs[0]}]
+            for design in designs:
+                run(model, part, design)
     header = (
         f"| model | part | coupling | draws | spread | shape | around | best of {args.samples} "
         f"per agent | best of {args.samples} joint | samples % |\n"
