@@ -1,0 +1,72 @@
+"""How wide a trained Gaussian model's prediction is at the horizon, by the agent's
+last observed speed: what its samples' spread is made of.
+
+    python benchmarks/spread_by_speed.py --run /tmp/eth_cf_s2/cf-lstm/zara1 \
+        [--dataset ethucy] [--data-dir ../shared/data/ethucy] [--split zara1] [--part test]
+
+Predicts every row of the split's windows with the run's network (no joint selection,
+so the means are the network's own) and prints, per band of last observed speed, the
+rows, the mean length of the predicted mean's displacement to the horizon ``|d|``, and
+the mean horizon spread ``sqrt(sigma_x^2 + sigma_y^2)``.  A Gaussian sample moves a row
+by about its spread whatever its speed; ``--sample-shape polar`` moves it by at most
+about its ``|d|`` (docs/baselines.md, *Polar draws*).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from cftraj.data.batch import collate_windows
+from cftraj.data.registry import get_dataset
+from cftraj.models import load_predictor
+
+BANDS = ((0.0, 0.1), (0.1, 0.5), (0.5, 1.0), (1.0, float("inf")))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run", type=Path, required=True, help="a trained run folder")
+    ap.add_argument("--dataset", default="ethucy")
+    ap.add_argument("--data-dir", type=Path, default=Path("../shared/data/ethucy"))
+    ap.add_argument("--split", default=None, help="default: the run folder's name")
+    ap.add_argument("--part", choices=("train", "val", "test"), default="test")
+    ap.add_argument("--batch-size", type=int, default=256)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    info = get_dataset(args.dataset)
+    predictor = load_predictor(args.run)
+    cfg = predictor.config
+    if not hasattr(cfg, "joint_samples"):
+        raise SystemExit(f"{args.run}: not a model of Gaussians")
+    cfg.joint_samples, cfg.eval_samples = 0, 0
+    split = args.split or args.run.name
+    windows = info.load(args.data_dir, split, args.part)
+    speed, length, spread = [], [], []
+    for start in range(0, windows.num_windows, args.batch_size):
+        batch = collate_windows(
+            windows, np.arange(start, min(start + args.batch_size, windows.num_windows))
+        )
+        g = predictor.predict(batch).gaussian[:, -1]
+        last = batch.hist[:, -1]
+        speed.append((last - batch.hist[:, -2]).norm(dim=-1) / batch.dt)
+        length.append((g[:, :2] - last).norm(dim=-1))
+        spread.append(torch.sqrt(g[:, 2] ** 2 + g[:, 3] ** 2))
+    speed, length, spread = (torch.cat(x) for x in (speed, length, spread))
+    print(f"{args.run} on {info.name}/{split}, {args.part}")
+    print("| last speed (m/s) | rows | mean \\|d\\| (m) | mean horizon spread (m) |")
+    print("|---|---:|---:|---:|")
+    for lo, hi in BANDS:
+        band = (speed >= lo) & (speed < hi)
+        if band.any():
+            print(
+                f"| {lo:g}-{hi:g} | {int(band.sum())} | {float(length[band].mean()):.2f} | "
+                f"{float(spread[band].mean()):.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
