@@ -35,6 +35,7 @@ import torch
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits, set_sampling
 from cftraj.io import atomic_path, write_json_atomic
+from cftraj.models.social import EVAL_MEANS, EVAL_SHAPES
 from cftraj.results import average_results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -128,14 +129,14 @@ def main() -> None:
     ap.add_argument(
         "--shapes",
         nargs="+",
-        choices=("gaussian", "polar"),
+        choices=EVAL_SHAPES,
         default=["gaussian"],
         help="the Gaussian models' sample shapes (--sample-shape)",
     )
     ap.add_argument(
         "--means",
         nargs="+",
-        choices=("selected", "network"),
+        choices=EVAL_MEANS,
         default=["selected"],
         help="the means the Gaussian models' samples are drawn around (--sample-mean)",
     )

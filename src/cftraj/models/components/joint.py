@@ -37,6 +37,23 @@ __all__ = [
 ]
 
 
+def _pair_draws(
+    gaussian: Tensor,
+    k: int,
+    generator: torch.Generator | None,
+    spread: float,
+    groups: tuple[Tensor, int] | None,
+    draws: str,
+) -> Tensor:
+    """``(N, k, 2)`` standard normal pairs times ``spread``, one set per row of
+    ``gaussian`` or, with ``groups``, per group, shared by its rows."""
+    n = gaussian.shape[0] if groups is None else groups[1]
+    z = normal_draws(n, k, generator, draws, gaussian.device).to(gaussian.dtype)
+    if groups is not None:
+        z = z[groups[0]]
+    return z * spread
+
+
 def coherent_samples(
     gaussian: Tensor,
     k: int,
@@ -77,11 +94,7 @@ def coherent_samples(
     Returns:
         ``(N, k, F, 2)`` samples (metres) and ``(N, k)`` scores.
     """
-    n = gaussian.shape[0] if groups is None else groups[1]
-    z = normal_draws(n, k, generator, draws, gaussian.device).to(gaussian.dtype)
-    if groups is not None:
-        z = z[groups[0]]
-    z = z * spread
+    z = _pair_draws(gaussian, k, generator, spread, groups, draws)
     # A heading frame's Gaussian: the scene's turned by minus the heading.
     local = gaussian
     if headings is not None:
@@ -132,11 +145,7 @@ def polar_samples(
     Returns:
         ``(N, k, F, 2)`` samples (metres) and ``(N, k)`` scores.
     """
-    n = gaussian.shape[0] if groups is None else groups[1]
-    z = normal_draws(n, k, generator, draws, gaussian.device).to(gaussian.dtype)
-    if groups is not None:
-        z = z[groups[0]]
-    z = z * spread
+    z = _pair_draws(gaussian, k, generator, spread, groups, draws)
     path = gaussian[..., :2] - last[:, None]  # (N, F, 2)
     d = path[:, -1]
     length = d.norm(dim=-1)
