@@ -281,6 +281,12 @@ def test_invalid_values_are_dropped_and_counted(tmp_path: Path) -> None:
     rows.loc[6, "Local_Y"] = ""
     periods, _ = read_ngsim_csv(write_csv(tmp_path / "x.csv", {"us-101": rows}))
     assert (periods[0].rows_invalid, periods[0].num_rows) == (2, 98)
+    # A whole number past what int64 holds exactly is invalid, not wrapped by the cast.
+    huge = vehicle(1, range(1, 101), 6.0, np.arange(100.0), 1).astype({"Frame_ID": object})
+    huge.loc[8, "Frame_ID"] = "1e30"
+    raw = read_ngsim_txt(write_txt(tmp_path / "h" / "trajectories-0750am-0805am.txt", huge))
+    assert raw.rows_invalid == 1 and raw.num_rows == 99
+    assert raw.frame.min() >= 1 and raw.frame.max() <= 100
     bad = rows.copy()
     bad.loc[7, "Local_Y"] = "abc"
     with pytest.raises(DataError, match="not an NGSIM trajectory file"):

@@ -76,6 +76,9 @@ FIELDS: dict[str, str] = {
 }
 _FEET_FIELDS = ("x", "y", "length", "width")
 _INT_FIELDS = ("vehicle_id", "frame", "global_time", "v_class", "lane")
+#: The largest whole number a float64 column holds exactly: integer fields beyond it are
+#: invalid values (a cast to int64 would silently wrap them).
+_INT_MAX = 2.0**53
 
 #: Suffixes read as raw trajectories; ``.mat`` files are CS-LSTM's preprocessed data.
 RAW_SUFFIXES = (".csv", ".txt")
@@ -154,8 +157,8 @@ def _to_period(columns: dict[str, np.ndarray], name: str, location: str, source:
     ok = np.ones(len(values["frame"]), dtype=bool)
     for key, col in values.items():
         ok &= np.isfinite(col)
-        if key in _INT_FIELDS:
-            ok &= col == np.round(col)
+        if key in _INT_FIELDS:  # a whole number, and one an int64 holds exactly
+            ok &= (col == np.round(col)) & (np.abs(col) <= _INT_MAX)
     out = {}
     for key in FIELDS:
         if key == "global_time":
