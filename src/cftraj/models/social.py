@@ -44,6 +44,7 @@ from cftraj.models.components import (
     coherent_samples,
     grid_pairs,
     last_heading,
+    last_position,
     nce_locations,
     occupied_variant,
     polar_samples,
@@ -346,7 +347,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             groups = (batch.window, batch.num_windows) if window else None
             kw = {"spread": cfg.eval_spread, "groups": groups, "draws": cfg.eval_draws}
             if cfg.eval_shape == "polar":
-                samples, _ = polar_samples(around, batch.hist[:, -1], cfg.eval_samples, gen, **kw)
+                last = last_position(batch)
+                samples, _ = polar_samples(around, last, cfg.eval_samples, gen, **kw)
             else:
                 headings = last_heading(batch) if window else None
                 samples, _ = coherent_samples(

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
+from cftraj.geometry import rotate, step_headings
 from cftraj.metrics.collisions import (
     first_collision_step,
     first_collision_step_boxes,
@@ -149,19 +150,16 @@ def polar_samples(
     path = gaussian[..., :2] - last[:, None]  # (N, F, 2)
     d = path[:, -1]
     length = d.norm(dim=-1)
-    safe = length.clamp_min(torch.finfo(d.dtype).tiny)
-    cos = torch.where(length > 0, d[:, 0] / safe, torch.ones_like(length))
-    sin = torch.where(length > 0, d[:, 1] / safe, torch.zeros_like(length))
-    local = rotate_gaussian(gaussian[:, -1:], cos, -sin)[:, 0]  # along, across the motion
-    along, across = local[:, 2], local[:, 3]
+    tiny = torch.finfo(d.dtype).tiny
+    heading, _ = step_headings(d, torch.ones_like(length, dtype=torch.bool), tiny)
+    local = rotate_gaussian(gaussian[:, -1:], heading[:, 0], -heading[:, 1])[:, 0]
+    along, across = local[:, 2], local[:, 3]  # the spreads along and across the motion
     a = torch.atan2(across, length)
-    v = along / torch.maximum(torch.maximum(length, along), safe)
+    v = along / torch.maximum(length, along).clamp_min(tiny)
     angle = z[..., 0] * a[:, None]
     scale = (1 + z[..., 1] * v[:, None]).clamp_min(0)
-    c, s = torch.cos(angle)[..., None], torch.sin(angle)[..., None]
-    px, py = path[:, None, :, 0], path[:, None, :, 1]
-    turned = torch.stack([c * px - s * py, s * px + c * py], dim=-1) * scale[..., None, None]
-    return last[:, None, None] + turned, -0.5 * z.square().sum(-1)
+    turned = rotate(path[:, None], torch.cos(angle)[..., None], torch.sin(angle)[..., None])
+    return last[:, None, None] + turned * scale[..., None, None], -0.5 * z.square().sum(-1)
 
 
 def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: dict) -> Tensor:
