@@ -17,11 +17,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from cftraj.data.batch import collate_windows
 from cftraj.data.registry import get_dataset
+from cftraj.evaluate import iter_batches
 from cftraj.models import load_predictor
 
 BANDS = ((0.0, 0.1), (0.1, 0.5), (0.5, 1.0), (1.0, float("inf")))
@@ -46,10 +45,7 @@ def main() -> None:
     split = args.split or args.run.name
     windows = info.load(args.data_dir, split, args.part)
     speed, length, spread = [], [], []
-    for start in range(0, windows.num_windows, args.batch_size):
-        batch = collate_windows(
-            windows, np.arange(start, min(start + args.batch_size, windows.num_windows))
-        )
+    for batch in iter_batches(windows, args.batch_size):
         g = predictor.predict(batch).gaussian[:, -1]
         last = batch.hist[:, -1]
         speed.append((last - batch.hist[:, -2]).norm(dim=-1) / batch.dt)
