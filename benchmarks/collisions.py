@@ -1,25 +1,33 @@
-"""The flagship's collisions against CS-LSTM's, on synthetic datasets of other seeds.
+"""The flagship's collisions against CS-LSTM's, per training seed and over seeds.
 
     python benchmarks/collisions.py --data-dir /tmp/syn_s1 /tmp/syn_s2 \
-        [--runs /tmp/conv] [--out /tmp/collisions.md]
+        [--runs packaged /tmp/seed1 /tmp/seed2] [--out /tmp/collisions.md] \
+        [--cache /tmp/collisions-cache.json]
 
-Evaluates, on every split of each dataset's test part, constant velocity and the
-packaged CS-LSTM and CF-LSTM (or, with ``--runs``, the runs ``RUNS/<model>`` before they
-are packaged), each as trained, and two test-time variants of the same weights:
+Evaluates, on every split of each dataset's test part, constant velocity and CS-LSTM and
+CF-LSTM of each ``--runs`` source, each as trained, and two test-time variants of the
+same weights:
 
 * ``cs-lstm + joint``: CS-LSTM with the flagship's test-time joint selection (20
   coherent joint samples, 2 nats per colliding agent, spread 0.25);
 * ``cf-lstm (paper)``: CF-LSTM without it, the paper's prediction (its mean).
 
-Prints, and writes with ``--out``, one markdown table per dataset: prediction-vs-
-prediction and prediction-vs-ground-truth collision rates, ADE and RMSE at 5 s, averaged
-over the four scenarios, and the ratios to CS-LSTM's (issue targets: collisions
-≤ 0.7×, RMSE at 5 s ≤ 1.02×).
+A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
+folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
+
+Prints, and writes with ``--out``, one markdown table per dataset and source:
+prediction-vs-prediction and prediction-vs-ground-truth collision rates, ADE and RMSE at
+5 s, averaged over the four scenarios, and the ratios to CS-LSTM's (issue targets:
+collisions ≤ 0.7×, RMSE at 5 s ≤ 1.02×).  With several sources, a last table per
+dataset gives each variant's mean ± std over them, the ratios taken seed by seed.
+``--cache`` keeps every evaluation, keyed by the data's manifest, the variant and a
+digest of the weights, so that a later call with more sources evaluates only those.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 from dataclasses import dataclass, field
@@ -53,18 +61,32 @@ VARIANTS = (
 )
 
 
-def load(variant: Variant, runs: Path | None) -> object:
+PACKAGED = "packaged"
+
+
+def load(variant: Variant, source: str) -> object:
     if variant.model == "cv":
         return get_predictor("cv")
-    if runs is not None:
-        predictor = load_predictor(runs / variant.model)
-    else:
+    if source == PACKAGED:
         predictor = get_predictor(variant.model, pretrained=True)
+    else:
+        predictor = load_predictor(Path(source) / variant.model)
     for key, value in variant.overrides.items():
         if not hasattr(predictor.config, key):
             raise SystemExit(f"{variant.model} has no option {key!r}")
         setattr(predictor.config, key, value)
     return predictor
+
+
+def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
+    """What an evaluation depends on: the data, the variant's settings and the weights."""
+    digest = hashlib.sha256()
+    if isinstance(predictor, torch.nn.Module):
+        for name, tensor in predictor.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    settings = json.dumps(variant.overrides, sort_keys=True)
+    return f"{manifest_sha}|{variant.model}|{settings}|{digest.hexdigest()}"
 
 
 def averages(predictor: object, data_dir: Path) -> dict[str, float]:
@@ -79,13 +101,16 @@ def averages(predictor: object, data_dir: Path) -> dict[str, float]:
     }
 
 
+HEAD = (
+    "| model | pred-pred % | × CS-LSTM | pred-gt % | × CS-LSTM | ADE (m) | RMSE 5 s (m) "
+    "| × CS-LSTM |\n"
+    "|---|---:|---:|---:|---:|---:|---:|---:|"
+)
+
+
 def table(rows: dict[str, dict[str, float]]) -> str:
     ref = rows["cs-lstm"]
-    lines = [
-        "| model | pred-pred % | × CS-LSTM | pred-gt % | × CS-LSTM | ADE (m) | RMSE 5 s (m) "
-        "| × CS-LSTM |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
+    lines = [HEAD]
     for label, r in rows.items():
         lines.append(
             f"| {label} | {r['pred_pred']:.2f} | {r['pred_pred'] / ref['pred_pred']:.2f} | "
@@ -95,29 +120,85 @@ def table(rows: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def _mean_std(values: list[float], digits: int) -> str:
+    t = torch.tensor(values, dtype=torch.float64)
+    std = t.std().item() if len(values) > 1 else 0.0
+    return f"{t.mean().item():.{digits}f} ± {std:.{digits}f}"
+
+
+def seed_table(per_source: list[dict[str, dict[str, float]]]) -> str:
+    """Each variant's mean ± std (sample std) over the sources; every ratio is taken to
+    the same source's CS-LSTM before averaging."""
+    lines = [HEAD]
+    for label in per_source[0]:
+        col = {k: [rows[label][k] for rows in per_source] for k in per_source[0][label]}
+        ratio = {
+            k: [rows[label][k] / rows["cs-lstm"][k] for rows in per_source]
+            for k in ("pred_pred", "pred_gt", "rmse5")
+        }
+        lines.append(
+            f"| {label} | {_mean_std(col['pred_pred'], 2)} | {_mean_std(ratio['pred_pred'], 2)} "
+            f"| {_mean_std(col['pred_gt'], 2)} | {_mean_std(ratio['pred_gt'], 2)} "
+            f"| {_mean_std(col['ade'], 3)} | {_mean_std(col['rmse5'], 3)} "
+            f"| {_mean_std(ratio['rmse5'], 3)} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", nargs="+", required=True, type=Path)
-    ap.add_argument("--runs", type=Path, default=None, help="run folders instead of packaged")
+    ap.add_argument(
+        "--runs",
+        nargs="+",
+        default=[PACKAGED],
+        help=f"sources: {PACKAGED!r} or folders holding cs-lstm/ and cf-lstm/ runs",
+    )
     ap.add_argument("--out", type=Path, default=None, help="markdown file written")
+    ap.add_argument("--cache", type=Path, default=None, help="JSON of evaluations kept")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    for source in args.runs:
+        for model in ("cs-lstm", "cf-lstm"):
+            if source != PACKAGED and not (Path(source) / model).is_dir():
+                raise SystemExit(f"{source}: no run folder {model}/ (see --help)")
+    cache = (
+        json.loads(args.cache.read_text()) if args.cache is not None and args.cache.is_file()
+        else {}
+    )  # fmt: skip
     parts, results = [], {}
     for data_dir in args.data_dir:
-        manifest = json.loads((data_dir / "manifest.json").read_text())
-        rows = {}
-        for variant in VARIANTS:
-            t0 = time.perf_counter()
-            rows[variant.label] = averages(load(variant, args.runs), data_dir)
-            print(f"{data_dir} {variant.label}: {rows[variant.label]} "
-                  f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
-        results[str(data_dir)] = rows
-        head = (
-            f"Seed {manifest['seed']}, {manifest['generator']['clips']:,} clips "
-            f"(`{data_dir}`), average of the four scenarios:"
-        )
-        parts.append(head + "\n\n" + table(rows))
+        manifest_path = data_dir / "manifest.json"
+        manifest = json.loads(manifest_path.read_text())
+        manifest_sha = hashlib.sha256(manifest_path.read_bytes()).hexdigest()
+        per_source = []
+        for source in args.runs:
+            rows = {}
+            for variant in VARIANTS:
+                predictor = load(variant, source)
+                key = cache_key(variant, predictor, manifest_sha)
+                t0 = time.perf_counter()
+                if key not in cache:
+                    cache[key] = averages(predictor, data_dir)
+                    if args.cache is not None:
+                        write_json_atomic(args.cache, cache)
+                rows[variant.label] = cache[key]
+                print(f"{data_dir} {source} {variant.label}: {rows[variant.label]} "
+                      f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+            per_source.append(rows)
+            results.setdefault(str(data_dir), {})[source] = rows
+            head = (
+                f"Seed {manifest['seed']}, {manifest['generator']['clips']:,} clips "
+                f"(`{data_dir}`), weights `{source}`, average of the four scenarios:"
+            )
+            parts.append(head + "\n\n" + table(rows))
+        if len(per_source) > 1:
+            head = (
+                f"Seed {manifest['seed']} (`{data_dir}`), mean ± std over the "
+                f"{len(per_source)} sources {', '.join(f'`{s}`' for s in args.runs)}:"
+            )
+            parts.append(head + "\n\n" + seed_table(per_source))
     text = "\n\n".join(parts) + "\n"
     print(text)
     if args.out is not None:
