@@ -17,6 +17,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cftraj.config",
         "cftraj.geometry",
         "cftraj.progress",
+        "cftraj.sampling_options",
     ),
     ("cftraj.graph", "cftraj.losses", "cftraj.metrics"),
     ("cftraj.data", "cftraj.env", "cftraj.provenance", "cftraj.results"),

@@ -222,7 +222,7 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
         set_sampling(model, 0.0)
     with pytest.raises(CftrajError, match="agent or window"):
         set_sampling(model, coupling="scene")
-    with pytest.raises(CftrajError, match="iid, sobol"):
+    with pytest.raises(CftrajError, match="iid or sobol"):
         set_sampling(model, draws="halton")
     set_sampling(model, draws="sobol")
     assert model.config.eval_draws == "sobol" and model.config.eval_spread == 0.5

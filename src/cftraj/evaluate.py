@@ -56,8 +56,8 @@ from cftraj.metrics import (
     rmse_at_horizons,
 )
 from cftraj.models.base import Prediction, Predictor, check_prediction
-from cftraj.models.components import COUPLINGS, DRAWS, sample_collisions
-from cftraj.models.social import EVAL_MEANS, EVAL_SHAPES
+from cftraj.models.components import sample_collisions
+from cftraj.sampling_options import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 
@@ -325,13 +325,13 @@ def set_sampling(
     if spread is not None and not spread > 0:
         raise CftrajError(f"--sample-spread must be > 0, got {spread}")
     if coupling is not None and coupling not in COUPLINGS:
-        raise CftrajError(f"--sample-coupling must be agent or window, got {coupling!r}")
+        raise CftrajError(f"--sample-coupling must be {' or '.join(COUPLINGS)}, got {coupling!r}")
     if draws is not None and draws not in DRAWS:
-        raise CftrajError(f"--sample-draws must be one of {', '.join(DRAWS)}, got {draws!r}")
+        raise CftrajError(f"--sample-draws must be {' or '.join(DRAWS)}, got {draws!r}")
     if shape is not None and shape not in EVAL_SHAPES:
-        raise CftrajError(f"--sample-shape must be gaussian or polar, got {shape!r}")
+        raise CftrajError(f"--sample-shape must be {' or '.join(EVAL_SHAPES)}, got {shape!r}")
     if mean is not None and mean not in EVAL_MEANS:
-        raise CftrajError(f"--sample-mean must be selected or network, got {mean!r}")
+        raise CftrajError(f"--sample-mean must be {' or '.join(EVAL_MEANS)}, got {mean!r}")
     name = predictor.name or type(predictor).__name__
     config = getattr(predictor, "config", None)
     # Per kind of model: the object set, its attribute for each option it takes, and

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from cftraj.errors import CftrajError
 from cftraj.io import check_output_file, write_json_atomic
+from cftraj.sampling_options import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -50,28 +51,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--sample-coupling",
-        choices=("agent", "window"),
+        choices=COUPLINGS,
         default=None,
         help="samples drawn independently per agent, or shared by a window's agents (joint "
         "sample k puts every agent at the same quantile; eval_coupling, cv-sampled's coupling)",
     )
     p.add_argument(
         "--sample-draws",
-        choices=("iid", "sobol"),
+        choices=DRAWS,
         default=None,
         help="a row's standard normal draws independent, or a randomly shifted Sobol set "
         "that covers the distribution evenly (each draw still exactly Gaussian; eval_draws)",
     )
     p.add_argument(
         "--sample-shape",
-        choices=("gaussian", "polar"),
+        choices=EVAL_SHAPES,
         default=None,
         help="the Gaussian models' samples as their Gaussians' (gaussian) or as the mean's "
         "own motion turned and stretched by spreads read off them (polar; eval_shape)",
     )
     p.add_argument(
         "--sample-mean",
-        choices=("selected", "network"),
+        choices=EVAL_MEANS,
         default=None,
         help="draw those samples around the joint selection's choice (selected) or the "
         "network's own mean (network; eval_mean)",

@@ -50,11 +50,7 @@ from cftraj.models.components import (
     polar_samples,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
-
-#: How the evaluation samples of the predicted Gaussians are shaped (``eval_shape``),
-#: and the mean they are drawn around (``eval_mean``).
-EVAL_SHAPES: tuple[str, ...] = ("gaussian", "polar")
-EVAL_MEANS: tuple[str, ...] = ("selected", "network")
+from cftraj.sampling_options import EVAL_MEANS, EVAL_SHAPES
 
 
 @dataclass

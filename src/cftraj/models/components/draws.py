@@ -22,13 +22,13 @@ from typing import Literal
 import torch
 from torch import Tensor
 
+from cftraj.sampling_options import COUPLINGS, DRAWS
+
 __all__ = ["COUPLINGS", "DRAWS", "Coupling", "Draws", "normal_draws"]
 
 Draws = Literal["iid", "sobol"]
-DRAWS: tuple[str, ...] = ("iid", "sobol")
 #: How the draws of a scene window's agents relate: independent, or shared.
 Coupling = Literal["agent", "window"]
-COUPLINGS: tuple[str, ...] = ("agent", "window")
 
 #: Quantiles are kept this far inside (0, 1) so that no draw is infinite.
 _EDGE = 1e-7
