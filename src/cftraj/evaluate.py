@@ -324,14 +324,16 @@ def set_sampling(
         return
     if spread is not None and not spread > 0:
         raise CftrajError(f"--sample-spread must be > 0, got {spread}")
-    if coupling is not None and coupling not in COUPLINGS:
-        raise CftrajError(f"--sample-coupling must be {' or '.join(COUPLINGS)}, got {coupling!r}")
-    if draws is not None and draws not in DRAWS:
-        raise CftrajError(f"--sample-draws must be {' or '.join(DRAWS)}, got {draws!r}")
-    if shape is not None and shape not in EVAL_SHAPES:
-        raise CftrajError(f"--sample-shape must be {' or '.join(EVAL_SHAPES)}, got {shape!r}")
-    if mean is not None and mean not in EVAL_MEANS:
-        raise CftrajError(f"--sample-mean must be {' or '.join(EVAL_MEANS)}, got {mean!r}")
+    for option, choices in (
+        ("coupling", COUPLINGS),
+        ("draws", DRAWS),
+        ("shape", EVAL_SHAPES),
+        ("mean", EVAL_MEANS),
+    ):
+        if option in asked and asked[option] not in choices:
+            raise CftrajError(
+                f"--sample-{option} must be {' or '.join(choices)}, got {asked[option]!r}"
+            )
     name = predictor.name or type(predictor).__name__
     config = getattr(predictor, "config", None)
     # Per kind of model: the object set, its attribute for each option it takes, and

@@ -1,19 +1,36 @@
 """The names of the evaluation-sampling settings, in one place and without torch.
 
-The models validate their configs against these tuples, ``cftraj.evaluate`` names them
-in its errors, and the command line offers them as choices; the command line's parsers
-import nothing heavy, hence this module of plain tuples.
+Each setting is a ``Literal`` type, which the models' config dataclasses use as the
+annotation that ``cftraj.config`` validates, and the tuple of its values, which
+``cftraj.evaluate`` names in its errors and the command line offers as choices.  The
+command line's parsers import nothing heavy, hence this module of plain types.
 """
 
 from __future__ import annotations
 
-__all__ = ["COUPLINGS", "DRAWS", "EVAL_MEANS", "EVAL_SHAPES"]
+from typing import Literal, get_args
+
+__all__ = [
+    "COUPLINGS",
+    "DRAWS",
+    "EVAL_MEANS",
+    "EVAL_SHAPES",
+    "Coupling",
+    "Draws",
+    "EvalMean",
+    "EvalShape",
+]
 
 #: A row's K standard normal draws: independent, or a shifted Sobol set (``eval_draws``).
-DRAWS: tuple[str, ...] = ("iid", "sobol")
+Draws = Literal["iid", "sobol"]
 #: How the draws of a scene window's agents relate: independent, or shared.
-COUPLINGS: tuple[str, ...] = ("agent", "window")
+Coupling = Literal["agent", "window"]
 #: How the evaluation samples of the predicted Gaussians are shaped (``eval_shape``).
-EVAL_SHAPES: tuple[str, ...] = ("gaussian", "polar")
+EvalShape = Literal["gaussian", "polar"]
 #: The mean those samples are drawn around (``eval_mean``).
-EVAL_MEANS: tuple[str, ...] = ("selected", "network")
+EvalMean = Literal["selected", "network"]
+
+DRAWS: tuple[str, ...] = get_args(Draws)
+COUPLINGS: tuple[str, ...] = get_args(Coupling)
+EVAL_SHAPES: tuple[str, ...] = get_args(EvalShape)
+EVAL_MEANS: tuple[str, ...] = get_args(EvalMean)

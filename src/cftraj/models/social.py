@@ -50,7 +50,7 @@ from cftraj.models.components import (
     polar_samples,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
-from cftraj.sampling_options import EVAL_MEANS, EVAL_SHAPES
+from cftraj.sampling_options import EVAL_MEANS, EVAL_SHAPES, EvalMean, EvalShape
 
 
 @dataclass
@@ -180,8 +180,8 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
     eval_spread: float = 1.0
     eval_coupling: Coupling = "agent"
     eval_draws: Draws = "iid"
-    eval_shape: Literal["gaussian", "polar"] = "gaussian"
-    eval_mean: Literal["selected", "network"] = "selected"
+    eval_shape: EvalShape = "gaussian"
+    eval_mean: EvalMean = "selected"
     joint_samples: int = 0
     joint_collision_weight: float = 100.0
     joint_spread: float = 1.0
@@ -201,14 +201,16 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             raise ValueError(f"eval_samples must be >= 0, got {self.eval_samples}")
         if not self.eval_spread > 0:
             raise ValueError(f"eval_spread must be > 0, got {self.eval_spread}")
-        if self.eval_coupling not in COUPLINGS:
-            raise ValueError(f"eval_coupling must be agent or window, got {self.eval_coupling!r}")
-        if self.eval_draws not in DRAWS:
-            raise ValueError(f"eval_draws must be iid or sobol, got {self.eval_draws!r}")
-        if self.eval_shape not in EVAL_SHAPES:
-            raise ValueError(f"eval_shape must be gaussian or polar, got {self.eval_shape!r}")
-        if self.eval_mean not in EVAL_MEANS:
-            raise ValueError(f"eval_mean must be selected or network, got {self.eval_mean!r}")
+        for name, choices in (
+            ("eval_coupling", COUPLINGS),
+            ("eval_draws", DRAWS),
+            ("eval_shape", EVAL_SHAPES),
+            ("eval_mean", EVAL_MEANS),
+        ):
+            if getattr(self, name) not in choices:
+                raise ValueError(
+                    f"{name} must be {' or '.join(choices)}, got {getattr(self, name)!r}"
+                )
         if self.joint_samples < 0 or self.joint_collision_weight < 0 or self.joint_spread <= 0:
             raise ValueError(
                 "joint_samples and joint_collision_weight must be >= 0, joint_spread > 0"

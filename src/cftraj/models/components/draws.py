@@ -17,18 +17,12 @@ K samples' dependence on one another changes.
 
 from __future__ import annotations
 
-from typing import Literal
-
 import torch
 from torch import Tensor
 
-from cftraj.sampling_options import COUPLINGS, DRAWS
+from cftraj.sampling_options import COUPLINGS, DRAWS, Coupling, Draws
 
 __all__ = ["COUPLINGS", "DRAWS", "Coupling", "Draws", "normal_draws"]
-
-Draws = Literal["iid", "sobol"]
-#: How the draws of a scene window's agents relate: independent, or shared.
-Coupling = Literal["agent", "window"]
 
 #: Quantiles are kept this far inside (0, 1) so that no draw is infinite.
 _EDGE = 1e-7
