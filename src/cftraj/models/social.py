@@ -233,7 +233,9 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         grid_kwargs = config.grid if config.grid is not None else context.grid
         self.grid = GridSpec(**grid_kwargs) if grid_kwargs else GridSpec.metric(13, 3, 4.6)
         self.encoder = HistoryEncoder(3, config.embed_dim, config.hidden_dim)
-        self.pool = occupied_variant(build_pooling(config.pooling, config.hidden_dim, self.grid))
+        self.pool = occupied_variant(
+            build_pooling(config.pooling, config.hidden_dim, self.grid, **self.pool_options())
+        )
         self.dyn = nn.Sequential(nn.Linear(config.hidden_dim, config.dyn_dim), nn.LeakyReLU(0.1))
         self.context_dim = config.dyn_dim + self.pool.out_dim
         self.decoder = LSTMDecoder(self.context_dim, config.decoder_dim, context.n_fut)
@@ -253,6 +255,11 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             cv = cv.reshape(cv.shape[0], *([1] * (rel.ndim - 3)), n_fut, 2)
             rel = torch.cat([rel[..., :2] * self.growth(n_fut, rel) + cv, rel[..., 2:]], dim=-1)
         return frame.gaussian_to_scene(rel)
+
+    def pool_options(self) -> dict[str, Any]:
+        """Further constructor arguments of the pooling module (none here; a subclass
+        with pooling options of its own returns them)."""
+        return {}
 
     def growth(self, n_fut: int, like: Tensor) -> Tensor | float:
         """``(F, 1)`` factors ``(t / F) ** p`` of the decoded offsets at steps

@@ -42,3 +42,19 @@ def test_trains_on_toy_and_round_trips(toy_dataset: DatasetInfo, tmp_path: Path)
     losses = val_losses(run)
     assert len(losses) == 3 and losses[-1] < losses[0]
     assert_round_trip(run, toy_batch(toy_dataset, tmp_path), tmp_path)
+
+
+def test_pool_options_reach_the_pooling() -> None:
+    ctx = ModelContext(4, 3, 0.4, grid=GRID)
+    options = {"pool_cell_dim": 8, "pool_dropout": 0.25, "pool_detach": True, "pool_norm": True}
+    model = build_model("s-lstm", options, ctx)
+    assert model.pool.cell_proj is not None and model.pool.cell_proj.out_features == 8
+    assert model.pool.embed.in_features == 16 * 8 and model.pool.drop.p == 0.25
+    assert model.pool.detach and model.pool.normalize
+    plain = build_model("s-lstm", {}, ctx)
+    assert plain.pool.cell_proj is None and plain.pool.embed.in_features == 16 * 128
+    assert not plain.pool.detach and not plain.pool.normalize and plain.pool.drop.p == 0
+    with pytest.raises(ConfigError, match="pool_cell_dim"):
+        build_model("s-lstm", {"pool_cell_dim": 0}, ctx)
+    with pytest.raises(ConfigError, match="pool_dropout"):
+        build_model("s-lstm", {"pool_dropout": 1.5}, ctx)

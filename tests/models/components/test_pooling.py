@@ -93,3 +93,78 @@ def test_build_pooling_none_and_errors() -> None:
         build_pooling("max", 16, GridSpec.lane())  # type: ignore[arg-type]
     with pytest.raises(TypeError):
         build_pooling("social-conv", 16, GridSpec.lane(), conv3=4)
+
+
+def test_social_pooling_cell_dim_factors_the_embedding() -> None:
+    # With a bias-free projection P, pooling projected encodings through W' equals the
+    # plain module whose per-cell weights are W'_cell @ P: the factorisation the
+    # docstring states, built here by hand.
+    torch.manual_seed(0)
+    spec = GridSpec.metric(13, 3, 2.0)
+    batch = random_batch(seed=11, counts=[6, 9, 4])
+    pairs = grid_pairs(batch, spec)
+    assert pairs.focal.numel() > 10
+    d, c, out, cells = 6, 2, 9, 39
+    small = SocialPooling(d, spec.shape, out_dim=out, cell_dim=c)
+    plain = SocialPooling(d, spec.shape, out_dim=out)
+    assert small.embed.in_features == cells * c and plain.embed.in_features == cells * d
+    with torch.no_grad():
+        small.cell_proj.bias.zero_()
+        proj = small.cell_proj.weight  # (c, d)
+        per_cell = small.embed.weight.view(out, cells, c)
+        plain.embed.weight.copy_(torch.einsum("okc,cd->okd", per_cell, proj).reshape(out, -1))
+        plain.embed.bias.copy_(small.embed.bias)
+    hidden = torch.randn(batch.num_rows, d)
+    torch.testing.assert_close(small(hidden, batch, pairs), plain(hidden, batch, pairs))
+    n_weights = sum(p.numel() for p in small.parameters())
+    assert n_weights == cells * c * out + out + d * c + c
+
+
+def test_social_pooling_dropout_only_in_training() -> None:
+    torch.manual_seed(0)
+    spec = GridSpec.metric(13, 3, 2.0)
+    batch = random_batch(seed=11, counts=[6, 9, 4])
+    pairs = grid_pairs(batch, spec)
+    hidden = torch.randn(batch.num_rows, 4)
+    plain = SocialPooling(4, spec.shape, out_dim=8)
+    dropped = SocialPooling(4, spec.shape, out_dim=8, dropout=0.5)
+    dropped.load_state_dict(plain.state_dict())  # dropout adds no weights
+    dropped.eval()
+    torch.testing.assert_close(dropped(hidden, batch, pairs), plain(hidden, batch, pairs))
+    dropped.train()
+    assert not torch.allclose(dropped(hidden, batch, pairs), plain(hidden, batch, pairs))
+    with pytest.raises(ValueError, match="dropout"):
+        SocialPooling(4, spec.shape, dropout=1.0)
+    with pytest.raises(ValueError, match="cell_dim"):
+        SocialPooling(4, spec.shape, cell_dim=0)
+
+
+def test_social_pooling_detach_and_normalize() -> None:
+    torch.manual_seed(0)
+    spec = GridSpec.metric(13, 3, 2.0)
+    batch = random_batch(seed=11, counts=[6, 9, 4])
+    pairs = grid_pairs(batch, spec)
+    plain = SocialPooling(4, spec.shape, out_dim=8)
+    hidden = torch.randn(batch.num_rows, 4, requires_grad=True)
+    plain(hidden, batch, pairs).sum().backward()
+    assert hidden.grad is not None and hidden.grad.abs().sum() > 0
+    # Detached: the same output, and no gradient reaches the encodings.
+    detached = SocialPooling(4, spec.shape, out_dim=8, detach=True)
+    detached.load_state_dict(plain.state_dict())
+    hidden2 = hidden.detach().clone().requires_grad_(True)
+    out = detached(hidden2, batch, pairs)
+    torch.testing.assert_close(out, plain(hidden2, batch, pairs))
+    out.sum().backward()
+    assert hidden2.grad is None
+    assert detached.embed.weight.grad is not None
+    # Normalised: each encoding is pooled as (h - mean(h)) / std(h), so scaling and
+    # shifting an encoding changes nothing.
+    normed = SocialPooling(4, spec.shape, out_dim=8, normalize=True)
+    h = torch.randn(batch.num_rows, 4)
+    torch.testing.assert_close(
+        normed(h, batch, pairs), normed(3.0 * h + 0.5, batch, pairs), rtol=1e-4, atol=1e-5
+    )
+    ref = (h - h.mean(1, keepdim=True)) / torch.sqrt(h.var(1, unbiased=False, keepdim=True) + 1e-5)
+    plain_n = SocialPooling(4, spec.shape, out_dim=8)
+    plain_n.load_state_dict(normed.state_dict())
+    torch.testing.assert_close(normed(h, batch, pairs), plain_n(ref, batch, pairs))

@@ -127,16 +127,42 @@ class SocialPooling(Pooling):
 
     Hidden states of the neighbours in each cell are summed into ``(N, n_cells *
     hidden_dim)``, then embedded by Linear + ReLU into ``(N, out_dim)``.
+
+    Two options shrink what that embedding can memorise; both default to the plain
+    module.  ``cell_dim`` projects every encoding to ``cell_dim`` features (one
+    Linear, shared by all cells) before it is summed into its cell: the embedding's
+    per-cell weights are then factored through that one projection, ``n_cells *
+    cell_dim * out_dim + hidden_dim * cell_dim`` weights instead of ``n_cells *
+    hidden_dim * out_dim``.  ``dropout`` drops features of the flattened social tensor
+    in training.  ``detach`` pools the encodings without letting the pooling's gradient
+    reach them (the encoder is then trained by its own row's losses only);
+    ``normalize`` pools each encoding layer-normalised (no learned scale), so its scale
+    is not the pooling's to set.
     """
 
     def __init__(
-        self, hidden_dim: int = 128, grid: tuple[int, int] = (4, 4), out_dim: int = 128
+        self,
+        hidden_dim: int = 128,
+        grid: tuple[int, int] = (4, 4),
+        out_dim: int = 128,
+        cell_dim: int | None = None,
+        dropout: float = 0.0,
+        detach: bool = False,
+        normalize: bool = False,
     ) -> None:
         super().__init__()
         self.n_lon, self.n_lat = _check_grid(grid)
+        if cell_dim is not None and cell_dim < 1:
+            raise ValueError(f"cell_dim must be >= 1 or None, got {cell_dim}")
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {dropout}")
         self.hidden_dim = hidden_dim
         self.out_dim = out_dim
-        self.embed = nn.Linear(self.n_lon * self.n_lat * hidden_dim, out_dim)
+        self.detach, self.normalize = detach, normalize
+        self.cell_proj = None if cell_dim is None else nn.Linear(hidden_dim, cell_dim)
+        width = hidden_dim if cell_dim is None else cell_dim
+        self.drop = nn.Dropout(dropout)
+        self.embed = nn.Linear(self.n_lon * self.n_lat * width, out_dim)
         self.act = nn.ReLU()
 
     def forward(
@@ -144,8 +170,14 @@ class SocialPooling(Pooling):
     ) -> Tensor:
         """``hidden`` ``(N, hidden_dim)`` → ``(n_rows, out_dim)``."""
         n = batch.num_rows if n_rows is None else n_rows
+        if self.detach:
+            hidden = hidden.detach()
+        if self.normalize:
+            hidden = nn.functional.layer_norm(hidden, hidden.shape[-1:])
+        if self.cell_proj is not None:
+            hidden = self.cell_proj(hidden)
         soc = social_tensor(hidden, pairs, n, self.n_lon * self.n_lat)
-        return self.act(self.embed(soc.reshape(n, -1)))
+        return self.act(self.embed(self.drop(soc.reshape(n, -1))))
 
 
 class NoPooling(Pooling):
