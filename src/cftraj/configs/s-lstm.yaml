@@ -13,6 +13,13 @@ model:
   # "Why the means did not learn"): the likelihood alone leaves easy agents' means behind.
   ade_weight: 1.0
   nll_trains_means: false
+  # The pooling reads the neighbours' encodings detached, and drops out half of its
+  # social tensor in training: with the pooling's gradient reaching the encoder, the
+  # encodings collapsed (a tenth of V-LSTM's size, most units constant) and the
+  # embedding fitted the training scenes' layouts, losing to constant velocity on the
+  # highway (docs/training.md, "S-LSTM on the highway").
+  pool_detach: true
+  pool_dropout: 0.5
 train:
   # The checkpoint kept and the stopping rule follow the validation ADE: past a few
   # thousand steps the validation NLL rises (the spreads fit the training windows)
@@ -23,7 +30,7 @@ train:
   # Budget in steps, validated every 500: the steps of the convergence study
   # (docs/training.md, "Convergence study"); the cosine schedule ends there.
   max_epochs: 100000
-  max_steps: 7000
+  max_steps: 14000
   val_every_steps: 500
   ema_decay: 0.998
   patience: 8
