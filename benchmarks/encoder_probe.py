@@ -1,6 +1,6 @@
 """What a trained encoder-pooling-decoder model's encodings hold, and what its pooling adds.
 
-    python benchmarks/encodings.py --run RUN [RUN ...] --data-dir /tmp/synthetic \
+    python benchmarks/encoder_probe.py --run RUN [RUN ...] --data-dir /tmp/synthetic \
         [--test-dir /tmp/syn_s1] [--scenario local] [--windows 1500]
 
 For each run (a ``cftraj train`` folder, or ``src/cftraj/pretrained/NAME``) of the

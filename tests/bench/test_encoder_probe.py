@@ -1,15 +1,16 @@
-"""benchmarks/encodings.py: the linear probe and the empty-grid switch."""
+"""benchmarks/encoder_probe.py: the linear probe and the empty-grid switch."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import cftraj.models.social as social
 from cftraj.models.components import GridSpec
 from tests._benchmarks import load_benchmark
 from tests.models.components._batches import random_batch
 
-encodings = load_benchmark("encodings")
+encoder_probe = load_benchmark("encoder_probe")
 
 
 def test_probe_r2_against_numpy_lstsq() -> None:
@@ -17,7 +18,7 @@ def test_probe_r2_against_numpy_lstsq() -> None:
     x = rng.normal(size=(400, 5))
     y = x @ np.array([1.0, -2.0, 0.5, 0.0, 3.0]) + 0.7 + 0.5 * rng.normal(size=400)
     train, val = (x[:300], y[:300]), (x[300:], y[300:])
-    r2_train, r2_val = encodings.probe_r2(train, val)
+    r2_train, r2_val = encoder_probe.probe_r2(train, val)
     # Independent: ordinary least squares (the ridge's λ = 0.1 is negligible here).
     xa = np.c_[train[0], np.ones(300)]
     w, *_ = np.linalg.lstsq(xa, train[1], rcond=None)
@@ -26,7 +27,7 @@ def test_probe_r2_against_numpy_lstsq() -> None:
     assert 0.9 < r2_train < 1 and 0.9 < r2_val < 1
     # A target the features do not hold scores about 0 on held-out rows.
     noise = (train[0], rng.normal(size=300)), (val[0], rng.normal(size=100))
-    assert encodings.probe_r2(*noise)[1] < 0.1
+    assert encoder_probe.probe_r2(*noise)[1] < 0.1
 
 
 def test_empty_grid_empties_and_restores() -> None:
@@ -34,6 +35,12 @@ def test_empty_grid_empties_and_restores() -> None:
     spec = GridSpec.metric(13, 3, 2.0)
     original = social.grid_pairs
     assert social.grid_pairs(batch, spec).focal.numel() > 10
-    with encodings.EmptyGrid():
+    with encoder_probe.EmptyGrid():
         assert social.grid_pairs(batch, spec).focal.numel() == 0
     assert social.grid_pairs is original
+
+
+def test_a_benchmark_may_not_shadow_the_standard_library() -> None:
+    # A script named encodings.py replaced the stdlib's codecs package in sys.modules.
+    with pytest.raises(ValueError, match="shadows the standard library"):
+        load_benchmark("encodings")
