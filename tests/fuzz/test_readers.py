@@ -255,3 +255,24 @@ def test_reader_takes_a_thousand_fuzzed_inputs(reader: str, saved_run: Path) -> 
         with open(report, "a") as fh:
             fh.write(line + "\n")
     assert total >= SLOW_EXAMPLES
+
+
+def test_highd_header_with_a_spaced_name_is_read_by_its_stripped_name() -> None:
+    # Found by the fuzz test above: the header's "Frame " matched "frame" once stripped,
+    # but pyarrow kept the space and raised its own KeyError.
+    tracks = (
+        b"Frame ,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,"
+        b"frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,"
+        b"followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,"
+        b"rightAlongsideId,rightFollowingId,laneId\n"
+        b"31,1,200.0,25.5,4.5,1.9,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,7\n"
+    )
+    files = {
+        "tracks": tracks,
+        "tracksMeta": b"id,class,drivingDirection\n1,Car,2\n",
+        "recordingMeta": b"id,frameRate,upperLaneMarkings,lowerLaneMarkings\n"
+        b"1,25,8.5;12;15.5;19,21.5;25;28.5;32\n",
+    }
+    assert read_highd(files) == read_highd(
+        {**files, "tracks": tracks.replace(b"Frame ,", b"frame,")}
+    )

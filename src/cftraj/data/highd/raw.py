@@ -33,7 +33,13 @@ import numpy as np
 import pandas as pd
 
 from cftraj.data.ngsim.protocol import SPEC
-from cftraj.data.ngsim.raw import RawPeriod, check_ascii_file, csv_header, match_columns
+from cftraj.data.ngsim.raw import (
+    RawPeriod,
+    check_ascii_file,
+    csv_header,
+    header_names,
+    match_columns,
+)
 from cftraj.errors import DataError
 
 #: The three files of a recording are ``NN_<kind>.csv`` for these kinds.
@@ -236,10 +242,12 @@ def _read_tracks(path: Path, fmt: DroneFormat) -> tuple[dict[str, np.ndarray], i
     import pyarrow.csv as pcsv
 
     check_ascii_file(path, f"{fmt.title} files are ASCII")
-    actual = match_columns(path, csv_header(path), fmt.track_columns)
+    header = csv_header(path)
+    actual = match_columns(path, header, fmt.track_columns)
     try:
         table = pcsv.read_csv(
             path,
+            read_options=header_names(header),
             convert_options=pcsv.ConvertOptions(
                 include_columns=list(actual.values()),
                 column_types={c: pa.float64() for c in actual.values()},
@@ -264,6 +272,7 @@ def _first_bad_cell(path: Path, actual: dict[str, str]) -> str | None:
     try:
         table = pcsv.read_csv(
             path,
+            read_options=header_names(csv_header(path)),
             convert_options=pcsv.ConvertOptions(
                 include_columns=list(actual.values()),
                 column_types={c: "string" for c in actual.values()},

@@ -19,6 +19,7 @@ import difflib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -282,6 +283,15 @@ def csv_header(path: Path) -> list[str]:
     return [c.strip().strip('"').strip() for c in line.rstrip("\r\n").split(",")]
 
 
+def header_names(header: list[str]) -> Any:
+    """pyarrow read options naming the columns as :func:`csv_header` spells them (spaces
+    and quotes stripped), so that the names :func:`match_columns` returns are the
+    table's: pyarrow alone keeps a header's ``"Frame "`` as it is."""
+    import pyarrow.csv as pcsv
+
+    return pcsv.ReadOptions(column_names=header, skip_rows=1)
+
+
 def match_columns(path: Path, header: list[str], wanted: dict[str, str]) -> dict[str, str]:
     """The header's spelling of each wanted column, matched case-insensitively.
 
@@ -322,12 +332,14 @@ def read_ngsim_csv(path: str | Path) -> tuple[list[RawPeriod], InputStats]:
 
     path = Path(path)
     check_ascii_file(path)
-    actual = match_columns(path, csv_header(path), {**FIELDS, "location": "Location"})
+    header = csv_header(path)
+    actual = match_columns(path, header, {**FIELDS, "location": "Location"})
     types = {actual[k]: pa.float64() for k in FIELDS}
     types[actual["location"]] = pa.string()
     try:
         table = pcsv.read_csv(
             path,
+            read_options=header_names(header),
             convert_options=pcsv.ConvertOptions(
                 include_columns=list(actual.values()), column_types=types
             ),
