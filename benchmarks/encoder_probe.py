@@ -21,6 +21,7 @@ For each run (a ``cftraj train`` folder, or ``src/cftraj/pretrained/NAME``) of t
 from __future__ import annotations
 
 import argparse
+from unittest.mock import patch
 
 import numpy as np
 import torch
@@ -65,23 +66,15 @@ def focal_ade(mean: torch.Tensor, batch: SceneBatch) -> float:
     return float(ade(mean[f], batch.fut[f], batch.fut_valid[f]))
 
 
-class EmptyGrid:
+def empty_grid():
     """Context in which every grid holds no neighbours (every row pooled alone)."""
+    original = social.grid_pairs
 
-    def __init__(self) -> None:
-        self.social, self.original = social, social.grid_pairs
+    def empty(batch, spec):
+        p = original(batch, spec)
+        return GridPairs(p.focal[:0], p.neighbour[:0], p.cell[:0])
 
-    def __enter__(self) -> None:
-        original = self.original
-
-        def empty(batch, spec):
-            p = original(batch, spec)
-            return GridPairs(p.focal[:0], p.neighbour[:0], p.cell[:0])
-
-        self.social.grid_pairs = empty
-
-    def __exit__(self, *exc) -> None:
-        self.social.grid_pairs = self.original
+    return patch.object(social, "grid_pairs", empty)
 
 
 def main() -> None:
@@ -101,13 +94,13 @@ def main() -> None:
     test_dir = args.test_dir or args.data_dir
     tests = {s: rows(info, test_dir, s, "test", None) for s in info.splits}
     print(f"encodings of {args.scenario} (train: {train.num_rows} rows, val: {val.num_rows})")
+    targets = [lateral_target(batch) for batch in (train, val)]
     for run in args.run:
         model = load_predictor(run)
         with torch.no_grad():
             feats = []
-            for batch in (train, val):
+            for batch, (target, ok) in zip((train, val), targets, strict=True):
                 hidden = model.encode(batch)[0]
-                target, ok = lateral_target(batch)
                 feats.append((hidden[ok].numpy(), target[ok].numpy()))
             h = torch.from_numpy(feats[0][0])
             r2_train, r2_val = probe_r2(feats[0], feats[1])
@@ -119,7 +112,7 @@ def main() -> None:
             ]
             for scenario, batch in tests.items():
                 with_grid = focal_ade(model.predict(batch).mean, batch)
-                with EmptyGrid():
+                with empty_grid():
                     alone = focal_ade(model.predict(batch).mean, batch)
                 line.append(
                     f"  test {scenario:<12} ADE {with_grid:.3f} m, every grid empty {alone:.3f} m"

@@ -35,7 +35,7 @@ def test_empty_grid_empties_and_restores() -> None:
     spec = GridSpec.metric(13, 3, 2.0)
     original = social.grid_pairs
     assert social.grid_pairs(batch, spec).focal.numel() > 10
-    with encoder_probe.EmptyGrid():
+    with encoder_probe.empty_grid():
         assert social.grid_pairs(batch, spec).focal.numel() == 0
     assert social.grid_pairs is original
 

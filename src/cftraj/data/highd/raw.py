@@ -255,16 +255,15 @@ def _read_tracks(path: Path, fmt: DroneFormat) -> tuple[dict[str, np.ndarray], i
         )
     except (pa.ArrowInvalid, OSError) as exc:
         text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DataError(
-            f"{path}: cannot read as {fmt.title} tracks: {_first_bad_cell(path, actual) or text}"
-        ) from None
+        where = _first_bad_cell(path, header, actual) or text
+        raise DataError(f"{path}: cannot read as {fmt.title} tracks: {where}") from None
     if table.num_rows == 0:
         raise DataError(f"{path}: file has a header but no data rows")
     cols = {k: table.column(c).to_numpy() for k, c in actual.items()}
     return cols, table.num_rows
 
 
-def _first_bad_cell(path: Path, actual: dict[str, str]) -> str | None:
+def _first_bad_cell(path: Path, header: list[str], actual: dict[str, str]) -> str | None:
     """Where the first non-numeric cell of the wanted columns is (read again as text:
     only on the error path, pyarrow's message names no row)."""
     import pyarrow.csv as pcsv
@@ -272,7 +271,7 @@ def _first_bad_cell(path: Path, actual: dict[str, str]) -> str | None:
     try:
         table = pcsv.read_csv(
             path,
-            read_options=header_names(csv_header(path)),
+            read_options=header_names(header),
             convert_options=pcsv.ConvertOptions(
                 include_columns=list(actual.values()),
                 column_types={c: "string" for c in actual.values()},
