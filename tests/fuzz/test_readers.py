@@ -276,3 +276,30 @@ def test_highd_header_with_a_spaced_name_is_read_by_its_stripped_name() -> None:
     assert read_highd(files) == read_highd(
         {**files, "tracks": tracks.replace(b"Frame ,", b"frame,")}
     )
+
+
+def test_highd_metadata_header_with_a_spaced_name_is_read_by_its_stripped_name(
+    tmp_path: Path,
+) -> None:
+    # The metadata files go through pandas, which kept "id " as it was, as pyarrow did.
+    tracks = (
+        b"frame,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,"
+        b"frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,"
+        b"followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,"
+        b"rightAlongsideId,rightFollowingId,laneId\n"
+        b"31,1,200.0,25.5,4.5,1.9,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,7\n"
+    )
+    read = {}
+    for name, meta in (("plain", b"id,class"), ("spaced", b"id ,class")):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "01_tracks.csv").write_bytes(tracks)
+        (folder / "01_tracksMeta.csv").write_bytes(meta + b",drivingDirection\n1,Car,2\n")
+        (folder / "01_recordingMeta.csv").write_bytes(
+            b"id,frameRate,upperLaneMarkings,lowerLaneMarkings\n"
+            b"1,25,8.5;12;15.5;19,21.5;25;28.5;32\n"
+        )
+        (rec,) = discover_recordings([folder], HIGHD)
+        read[name] = read_recording(rec, HIGHD)[0]
+    for field in ("vehicle_id", "frame", "x", "y"):
+        np.testing.assert_array_equal(getattr(read["spaced"], field), getattr(read["plain"], field))

@@ -185,9 +185,13 @@ def discover_recordings(paths: Sequence[str | Path], fmt: DroneFormat) -> list[R
 
 def _read_small_csv(path: Path, fmt: DroneFormat, wanted: dict[str, str]) -> pd.DataFrame:
     check_ascii_file(path, f"{fmt.title} files are ASCII")
-    actual = match_columns(path, csv_header(path), wanted)
+    header = csv_header(path)
+    actual = match_columns(path, header, wanted)
     try:
-        df = pd.read_csv(path, usecols=list(actual.values()), skipinitialspace=True)
+        # Named as csv_header spells them, which is what match_columns matched.
+        df = pd.read_csv(
+            path, header=0, names=header, usecols=list(actual.values()), skipinitialspace=True
+        )
     except (ValueError, pd.errors.ParserError) as exc:
         raise DataError(f"{path}: cannot read as {fmt.title} metadata: {exc}") from None
     if len(df) == 0:
