@@ -67,6 +67,40 @@ def test_learning_rate_at_given_steps_of_a_run(tmp_path: Path, toy_dataset: Data
     assert json.loads((run / "run.json").read_text())["steps"] == 30
 
 
+def test_cosine_steps_anneal_then_hold_and_survive_a_resume(
+    tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    import lightning.pytorch as pl
+
+    # The cosine over 25 steps, then its floor: a run of 20 steps extended to 40 keeps
+    # the schedule it had (without cosine_steps it would be recomputed over 40).
+    cfg = {"warmup_steps": 2, "min_lr_ratio": 0.1, "cosine_steps": 25, "max_epochs": 50}
+    seen: dict[int, float] = {}
+
+    class Rate(pl.Callback):
+        def on_train_batch_start(self, trainer, *args):  # noqa: ANN001, ANN002, ANN201
+            seen[trainer.global_step] = trainer.optimizers[0].param_groups[0]["lr"]
+
+    real = pl.Trainer.__init__
+
+    def with_rate(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        real(self, *a, **{**k, "callbacks": [*k["callbacks"], Rate()]})
+
+    with mock.patch.object(pl.Trainer, "__init__", with_rate):
+        first = _train(tmp_path, "hold", max_steps=20, **cfg)
+        (first / "model.safetensors").unlink()  # extending a finished run
+        run = _train(tmp_path, "hold", max_steps=40, **cfg)
+    assert sorted(seen) == list(range(40))
+    for step, lr in seen.items():
+        assert lr == pytest.approx(3e-3 * cosine_factor(step, 25, 2, 0.1), rel=1e-6), step
+    assert seen[39] == pytest.approx(3e-4)  # held at the floor past step 25
+    assert json.loads((run / "run.json").read_text())["steps"] == 40
+    # The resumed part logs its rate too.
+    assert [float(r["lr"]) for r in metric_rows(run) if r.get("lr")]
+    with pytest.raises(ConfigError, match="cosine_steps"):
+        effective_config("v-lstm", overrides={"train": {"cosine_steps": 0}})
+
+
 def test_warm_up_is_at_most_a_tenth_of_the_budget(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
     run = _train(tmp_path, "short", max_steps=20, warmup_steps=100, min_lr_ratio=0.1)
     first = next(r for r in metric_rows(run) if r.get("lr"))

@@ -45,7 +45,8 @@ class LitModel(pl.LightningModule):
         self.lr, self.weight_decay = lr, weight_decay
         self.schedule, self.warmup_steps, self.min_lr_ratio = schedule, warmup_steps, min_lr_ratio
         self.plateau = plateau
-        #: Optimiser steps of the whole budget (the cosine's length); the trainer sets it.
+        #: The cosine's length in optimiser steps (the budget's, or ``cosine_steps``); the
+        #: trainer sets it.
         self.total_steps = 1
         # Plain types only, so checkpoints load with torch.load(weights_only=True).
         self.save_hyperparameters(
@@ -137,8 +138,10 @@ class LitModel(pl.LightningModule):
         return optimizers, schedulers
 
     def on_train_batch_end(self, outputs: Any, batch: SceneBatch, batch_idx: int) -> None:
-        if self.trainer.global_step % self.trainer.log_every_n_steps == 0:
-            self.log("lr", self.trainer.optimizers[0].param_groups[0]["lr"], on_step=True)
+        # Every step: the logger writes it with the others every log_every_n_steps.  A
+        # test of global_step here missed those writes after a resume, whose counter of
+        # logged batches runs one behind global_step.
+        self.log("lr", self.trainer.optimizers[0].param_groups[0]["lr"], on_step=True)
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         finish_saved_epoch(checkpoint)

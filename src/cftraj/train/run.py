@@ -89,13 +89,19 @@ class TrainConfig:
             the batches used per epoch.
         num_workers: data-loader processes.
         schedule: ``cosine`` (warm-up, then a cosine decay to ``min_lr_ratio`` over the
-            step budget: ``max_steps``, else ``max_epochs`` of batches), ``plateau``
+            step budget: ``max_steps``, else ``max_epochs`` of batches, or over
+            ``cosine_steps``), ``plateau``
             (warm-up, then the rate times ``plateau_factor`` after every
             ``plateau_patience`` validations without improvement) or ``constant``
             (warm-up only).
         warmup_steps: optimiser steps of linear warm-up from ``lr / warmup_steps``, at
             most a tenth of the step budget (a short run is not all warm-up).
         min_lr_ratio: the cosine's final rate, as a fraction of ``lr``.
+        cosine_steps: the cosine's length in optimiser steps; None: the step budget.
+            A budget longer than it holds the final rate after it: the run anneals,
+            then trains on at ``min_lr_ratio`` until its stopping rule (or budget) ends
+            it, so a run can be annealed and still be stopped by the ``last-third``
+            rule once its curve is flat.
         plateau_factor, plateau_patience: the plateau schedule's cut and its patience
             (validations).
         ema_decay: keep an exponential moving average of the weights with this decay
@@ -124,6 +130,7 @@ class TrainConfig:
     schedule: ScheduleKind = "cosine"
     warmup_steps: int = 100
     min_lr_ratio: float = 0.05
+    cosine_steps: int | None = None
     plateau_factor: float = 0.5
     plateau_patience: int = 3
     ema_decay: float = 0.0
@@ -139,6 +146,8 @@ class TrainConfig:
             raise ValueError(f"patience must be >= 1 validation, got {self.patience}")
         if self.warmup_steps < 0 or not 0 < self.min_lr_ratio <= 1:
             raise ValueError("warmup_steps must be >= 0 and min_lr_ratio in (0, 1]")
+        if self.cosine_steps is not None and self.cosine_steps < 1:
+            raise ValueError(f"cosine_steps must be >= 1 (or None), got {self.cosine_steps}")
         if not 0 <= self.ema_decay < 1:
             raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 < self.stop_rel < 1:
@@ -411,9 +420,10 @@ def _train(
         log_every_n_steps=10,
         num_sanity_val_steps=0,
     )
-    lit.total_steps = step_budget(tc, train_ws.num_windows, trainer.world_size)
-    if lit.total_steps != budget:  # devices="auto" resolved to another world size
-        lit.warmup_steps = min(tc.warmup_steps, lit.total_steps // 10)
+    steps = step_budget(tc, train_ws.num_windows, trainer.world_size)
+    if steps != budget:  # devices="auto" resolved to another world size
+        lit.warmup_steps = min(tc.warmup_steps, steps // 10)
+    lit.total_steps = tc.cosine_steps or steps
     last = ckpt_dir / "last.ckpt"
     if last.is_file():
         safe_load_checkpoint(last)  # refuse a tampered file before Lightning touches it
@@ -466,10 +476,13 @@ def _train(
 #: or cut short), its stopping rule and the metric that selects its checkpoint.  The
 #: cosine schedule follows the new step budget from the resume on (a run resumed with a
 #: budget a little past its step anneals its learning rate over the rest); a new
-#: metric's best and stopping rule start from the resume.
+#: metric's best and stopping rule start from the resume.  ``cosine_steps`` fixes the
+#: cosine's length instead: a run resumed past it with the same value keeps the schedule
+#: it had and trains on at the final rate.
 RESUMABLE_BUDGET = (
     "max_epochs",
     "max_steps",
+    "cosine_steps",
     "max_time",
     "patience",
     "stop",
