@@ -42,6 +42,7 @@ from cftraj.models.learned import save_model as save
 
 from ..conftest import toy_scene
 from .strategies import (
+    HIGHD_TRACK_COLUMNS,
     damage_meta,
     damage_weights,
     ethucy_file,
@@ -257,49 +258,38 @@ def test_reader_takes_a_thousand_fuzzed_inputs(reader: str, saved_run: Path) -> 
     assert total >= SLOW_EXAMPLES
 
 
-def test_highd_header_with_a_spaced_name_is_read_by_its_stripped_name() -> None:
+def _one_vehicle_recording(folder: Path, *, frame: str = "frame", meta_id: str = "id"):
+    """A one-row highD recording in ``folder`` whose tracks header spells ``frame`` and
+    whose tracksMeta header spells ``id`` as given; what the reader makes of it."""
+    folder.mkdir()
+    header = ",".join(frame if c == "frame" else c for c in HIGHD_TRACK_COLUMNS)
+    row = {"frame": "31", "id": "1", "x": "200.0", "y": "25.5", "width": "4.5"}
+    row |= {"height": "1.9", "laneId": "7"}
+    cells = ",".join(row.get(c, "0") for c in HIGHD_TRACK_COLUMNS)
+    (folder / "01_tracks.csv").write_text(f"{header}\n{cells}\n")
+    (folder / "01_tracksMeta.csv").write_text(f"{meta_id},class,drivingDirection\n1,Car,2\n")
+    (folder / "01_recordingMeta.csv").write_text(
+        "id,frameRate,upperLaneMarkings,lowerLaneMarkings\n1,25,8.5;12;15.5;19,21.5;25;28.5;32\n"
+    )
+    (rec,) = discover_recordings([folder], HIGHD)
+    return read_recording(rec, HIGHD)[0]
+
+
+def _same_vehicles(a, b) -> None:  # noqa: ANN001
+    for field in ("vehicle_id", "frame", "x", "y"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_highd_header_with_a_spaced_name_is_read_by_its_stripped_name(tmp_path: Path) -> None:
     # Found by the fuzz test above: the header's "Frame " matched "frame" once stripped,
     # but pyarrow kept the space and raised its own KeyError.
-    tracks = (
-        b"Frame ,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,"
-        b"frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,"
-        b"followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,"
-        b"rightAlongsideId,rightFollowingId,laneId\n"
-        b"31,1,200.0,25.5,4.5,1.9,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,7\n"
-    )
-    files = {
-        "tracks": tracks,
-        "tracksMeta": b"id,class,drivingDirection\n1,Car,2\n",
-        "recordingMeta": b"id,frameRate,upperLaneMarkings,lowerLaneMarkings\n"
-        b"1,25,8.5;12;15.5;19,21.5;25;28.5;32\n",
-    }
-    assert read_highd(files) == read_highd(
-        {**files, "tracks": tracks.replace(b"Frame ,", b"frame,")}
-    )
+    spaced = _one_vehicle_recording(tmp_path / "spaced", frame="Frame ")
+    _same_vehicles(spaced, _one_vehicle_recording(tmp_path / "plain"))
 
 
 def test_highd_metadata_header_with_a_spaced_name_is_read_by_its_stripped_name(
     tmp_path: Path,
 ) -> None:
     # The metadata files go through pandas, which kept "id " as it was, as pyarrow did.
-    tracks = (
-        b"frame,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,"
-        b"frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,"
-        b"followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,"
-        b"rightAlongsideId,rightFollowingId,laneId\n"
-        b"31,1,200.0,25.5,4.5,1.9,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,7\n"
-    )
-    read = {}
-    for name, meta in (("plain", b"id,class"), ("spaced", b"id ,class")):
-        folder = tmp_path / name
-        folder.mkdir()
-        (folder / "01_tracks.csv").write_bytes(tracks)
-        (folder / "01_tracksMeta.csv").write_bytes(meta + b",drivingDirection\n1,Car,2\n")
-        (folder / "01_recordingMeta.csv").write_bytes(
-            b"id,frameRate,upperLaneMarkings,lowerLaneMarkings\n"
-            b"1,25,8.5;12;15.5;19,21.5;25;28.5;32\n"
-        )
-        (rec,) = discover_recordings([folder], HIGHD)
-        read[name] = read_recording(rec, HIGHD)[0]
-    for field in ("vehicle_id", "frame", "x", "y"):
-        np.testing.assert_array_equal(getattr(read["spaced"], field), getattr(read["plain"], field))
+    spaced = _one_vehicle_recording(tmp_path / "spaced", meta_id="id ")
+    _same_vehicles(spaced, _one_vehicle_recording(tmp_path / "plain"))
