@@ -21,6 +21,7 @@ from cftraj.train.schedule import (
     warmup_factor,
 )
 from tests._logs import logged, metric_rows
+from tests._trainer import with_callback
 
 # The toy training set has 12 scenes of windows: 8 batches of 16 per epoch.
 KW = {"progress": False}
@@ -81,12 +82,7 @@ def test_cosine_steps_anneal_then_hold_and_survive_a_resume(
         def on_train_batch_start(self, trainer, *args):  # noqa: ANN001, ANN002, ANN201
             seen[trainer.global_step] = trainer.optimizers[0].param_groups[0]["lr"]
 
-    real = pl.Trainer.__init__
-
-    def with_rate(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
-        real(self, *a, **{**k, "callbacks": [*k["callbacks"], Rate()]})
-
-    with mock.patch.object(pl.Trainer, "__init__", with_rate):
+    with with_callback(Rate()):
         first = _train(tmp_path, "hold", max_steps=20, **cfg)
         (first / "model.safetensors").unlink()  # extending a finished run
         run = _train(tmp_path, "hold", max_steps=40, **cfg)
@@ -159,14 +155,8 @@ def test_mid_epoch_resume_gives_the_uninterrupted_weights(
             if trainer.global_step == 10:  # mid-epoch (8 batches per epoch)
                 raise Killed
 
-    real = pl.Trainer.__init__
-
-    def with_kill(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
-        # After the checkpoint callbacks, so last.ckpt of step 10 exists.
-        k["callbacks"] = [*k["callbacks"], Kill()]
-        real(self, *a, **k)
-
-    with mock.patch.object(pl.Trainer, "__init__", with_kill), pytest.raises(Killed):
+    # After the checkpoint callbacks, so last.ckpt of step 10 exists.
+    with with_callback(Kill()), pytest.raises(Killed):
         _train(tmp_path, "killed", **cfg)
     resumed = load_predictor(_train(tmp_path, "killed", **cfg))
     for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values(), strict=True):

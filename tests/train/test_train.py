@@ -17,6 +17,7 @@ from cftraj.evaluate import evaluate_windows
 from cftraj.models import build_model, load_predictor
 from cftraj.train.run import effective_config, train
 from tests._logs import val_losses
+from tests._trainer import with_callback
 
 
 def test_vlstm_trains_exports_and_reloads(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
@@ -94,15 +95,7 @@ def test_resume_gives_the_uninterrupted_weights(
             if trainer.current_epoch == 1:
                 raise StopAfterOneEpoch  # after last.ckpt of epoch 1 was written
 
-    from unittest import mock
-
-    real = pl.Trainer.__init__
-
-    def with_kill(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
-        k["callbacks"] = [*k["callbacks"], Kill()]
-        real(self, *a, **k)
-
-    with mock.patch.object(pl.Trainer, "__init__", with_kill), pytest.raises(StopAfterOneEpoch):
+    with with_callback(Kill()), pytest.raises(StopAfterOneEpoch):
         train("v-lstm", "toy", tmp_path, tmp_path / "killed", **kw)
     assert not (tmp_path / "killed" / "model.safetensors").exists()
     resumed = load_predictor(train("v-lstm", "toy", tmp_path, tmp_path / "killed", **kw))
@@ -236,7 +229,6 @@ def test_ctrl_c_during_fit_reaches_the_cli_as_an_interrupt(
     """Lightning 2.6 turns Ctrl-C into sys.exit(1) (and ignores SIGINT from then on):
     train() raises KeyboardInterrupt instead, the handler restored, and the CLI says so."""
     import signal
-    from unittest import mock
 
     import lightning.pytorch as pl
 
@@ -245,16 +237,10 @@ def test_ctrl_c_during_fit_reaches_the_cli_as_an_interrupt(
             if trainer.global_step == 2:
                 raise KeyboardInterrupt
 
-    real = pl.Trainer.__init__
-
-    def with_ctrl_c(self, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
-        k["callbacks"] = [*k["callbacks"], CtrlC()]
-        real(self, *a, **k)
-
     before = signal.getsignal(signal.SIGINT)
     out = tmp_path / "run"
     argv = ["train", "v-lstm", "--dataset", "toy", "--data-dir", str(tmp_path), "--out", str(out)]
-    with mock.patch.object(pl.Trainer, "__init__", with_ctrl_c):
+    with with_callback(CtrlC()):
         assert main([*argv, "--max-epochs", "1", "--set", "train.batch_size=16"]) == 130
     assert capsys.readouterr().err.splitlines()[-1] == "cftraj: interrupted"
     assert signal.getsignal(signal.SIGINT) is before
