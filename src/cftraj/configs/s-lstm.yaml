@@ -28,9 +28,11 @@ train:
   lr: 0.003
   batch_size: 32
   # Budget in steps, validated every 500: the steps of the convergence study
-  # (docs/training.md, "Convergence study"); the cosine schedule ends there.
+  # (docs/training.md, "Convergence study"), where the last-third rule found the curve
+  # flat; the cosine schedule ends there (the study's run annealed over its first
+  # 14,000 steps and held the floor rate after them: train.cosine_steps=14000).
   max_epochs: 100000
-  max_steps: 14000
+  max_steps: 18500
   val_every_steps: 500
   ema_decay: 0.998
   patience: 8

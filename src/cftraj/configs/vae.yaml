@@ -24,9 +24,11 @@ train:
   lr: 0.003
   batch_size: 32
   # Budget in steps, validated every 500: the steps of the convergence study
-  # (docs/training.md, "Convergence study"); the cosine schedule ends there.
+  # (docs/training.md, "Convergence study"), where the last-third rule found the curve
+  # flat; the cosine schedule ends there (the study's run annealed over its first
+  # 6,000 steps and held the floor rate after them: train.cosine_steps=6000).
   max_epochs: 100000
-  max_steps: 6000
+  max_steps: 13000
   val_every_steps: 500
   ema_decay: 0.998
   patience: 8
