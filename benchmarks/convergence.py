@@ -7,7 +7,8 @@ Each model is trained with its packaged configuration on the dataset's training 
 validated every ``--val-every-steps`` optimiser steps, and stopped by the ``last-third``
 rule: once the monitored validation metric has improved by less than 1 % over the last
 third of the validations so far (``--max-steps`` is only a ceiling).  CF-LSTM is trained
-against the teacher trained here.  Runs go through ``cftraj train`` in subprocesses,
+against the teacher in ``OUT/teacher`` (trained here, or a link to one already trained),
+except with ``--set cf-lstm:model.matching=none``, which uses none.  Runs go through ``cftraj train`` in subprocesses,
 ``--jobs`` at a time with one torch thread each, and resume where they stopped.
 
 Writes ``summary.json`` and ``summary.md`` (per model: the step of its best validation
@@ -66,12 +67,12 @@ def train_command(args: argparse.Namespace, model: str) -> list[str]:
         "--set",
         f"train.stop_rel={args.rel}",
     ]
-    if model == "cf-lstm":
+    overrides = [o for name, _, o in (s.partition(":") for s in args.set) if name == model]
+    # CF-LSTM trains against the teacher, unless its matching is off (the claim's ablation).
+    if model == "cf-lstm" and "model.matching=none" not in overrides:
         cmd += ["--teacher", str(args.out / "teacher")]
-    for item in args.set:
-        name, _, override = item.partition(":")
-        if name == model:
-            cmd += ["--set", override]
+    for override in overrides:
+        cmd += ["--set", override]
     return cmd
 
 
