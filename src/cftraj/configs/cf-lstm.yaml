@@ -33,7 +33,8 @@ train:
   lr: 0.003
   batch_size: 32
   # Budget in steps, validated every 500: the steps of the convergence study
-  # (docs/training.md, "Convergence study"); the cosine schedule ends there.
+  # (docs/training.md, "Convergence study"), whose 1 % rule stopped the packaged run
+  # where its cosine ended; the cosine schedule ends there.
   max_epochs: 100000
   max_steps: 8000
   val_every_steps: 500
