@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-#: (column, metrics path, scale)
+#: (column, metrics path, scale, decimals)
 COLUMNS = (
-    ("ADE (m)", ("ade",), 1.0),
-    ("RMSE 5 s (m)", ("rmse", "5.0"), 1.0),
-    ("pred-pred %", ("collision_rate", "pred_pred"), 100.0),
-    ("pred-gt %", ("collision_rate", "pred_gt"), 100.0),
+    ("ADE (m)", ("ade",), 1.0, 3),
+    ("RMSE 5 s (m)", ("rmse", "5.0"), 1.0, 3),
+    ("pred-pred %", ("collision_rate", "pred_pred"), 100.0, 2),
+    ("pred-gt %", ("collision_rate", "pred_gt"), 100.0, 2),
 )
 
 
@@ -43,7 +43,7 @@ def average_metrics(path: Path) -> dict:
 def values(metrics: dict) -> list[float]:
     """The row of one evaluation, in ``COLUMNS`` order."""
     row = []
-    for _name, keys, scale in COLUMNS:
+    for _name, keys, scale, _decimals in COLUMNS:
         node = metrics
         for key in keys:
             node = node[key]
@@ -67,10 +67,13 @@ def markdown(variants: list[tuple[str, list[Path]]]) -> str:
         rows = np.array([values(average_metrics(p)) for p in paths])
         mean = rows.mean(0)
         std = rows.std(0, ddof=1) if len(rows) > 1 else np.zeros(len(COLUMNS))
-        cells = " | ".join(f"{m:.3f} ± {s:.3f}" for m, s in zip(mean, std, strict=True))
+        cells = " | ".join(
+            f"{m:.{c[3]}f} ± {s:.{c[3]}f}" for m, s, c in zip(mean, std, COLUMNS, strict=True)
+        )
         lines.append(f"| {label} | {len(rows)} | {cells} |")
         for p, r in zip(paths, rows, strict=True):
-            per_file.append(f"| {label} | {p} | " + " | ".join(f"{v:.3f}" for v in r) + " |")
+            cells = " | ".join(f"{v:.{c[3]}f}" for v, c in zip(r, COLUMNS, strict=True))
+            per_file.append(f"| {label} | {p} | {cells} |")
     lines += ["", f"| variant | file | {cols} |", "|---|---|" + "---:|" * len(COLUMNS)]
     return "\n".join(lines + per_file) + "\n"
 

@@ -38,10 +38,10 @@ def test_mean_and_sample_std_against_numpy(tmp_path: Path) -> None:
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[2] == f"{np.mean(ades):.3f} ± {np.std(ades, ddof=1):.3f}"
     assert cells[3] == f"{np.mean(rmses):.3f} ± {np.std(rmses, ddof=1):.3f}"
-    assert cells[4] == f"{11.0:.3f} ± {1.0:.3f}"  # pred-pred in %: 10, 11, 12
-    assert cells[5] == "12.000 ± 0.000"
+    assert cells[4] == "11.00 ± 1.00"  # pred-pred in %: 10, 11, 12
+    assert cells[5] == "12.00 ± 0.00"
     # Each file's own row follows.
-    assert f"| gmm | {files[1]} | 2.500 | 10.100 | 11.000 | 12.000 |" in text
+    assert f"| gmm | {files[1]} | 2.500 | 10.100 | 11.00 | 12.00 |" in text
 
 
 def test_one_seed_has_zero_std(tmp_path: Path) -> None:
