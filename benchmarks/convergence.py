@@ -8,8 +8,9 @@ validated every ``--val-every-steps`` optimiser steps, and stopped by the ``last
 rule: once the monitored validation metric has improved by less than 1 % over the last
 third of the validations so far (``--max-steps`` is only a ceiling).  CF-LSTM is trained
 against the teacher in ``OUT/teacher`` (trained here, or a link to one already trained),
-except with ``--set cf-lstm:model.matching=none``, which uses none.  Runs go through ``cftraj train`` in subprocesses,
-``--jobs`` at a time with one torch thread each, and resume where they stopped.
+except with ``--set cf-lstm:model.matching=none``, which uses none.  Runs go through
+``cftraj train`` in subprocesses, ``--jobs`` at a time with one torch thread each, and
+resume where they stopped.
 
 Writes ``summary.json`` and ``summary.md`` (per model: the step of its best validation
 value, the step where the rule stopped it, training seconds and windows seen to the best
