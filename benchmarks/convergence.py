@@ -28,6 +28,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from cftraj.config import parse_overrides
 from cftraj.errors import CftrajError
 from cftraj.io import atomic_path, folder_lock, write_json_atomic
 from cftraj.train.logs import read_curves
@@ -69,8 +70,10 @@ def train_command(args: argparse.Namespace, model: str) -> list[str]:
         f"train.stop_rel={args.rel}",
     ]
     overrides = [o for name, _, o in (s.partition(":") for s in args.set) if name == model]
-    # CF-LSTM trains against the teacher, unless its matching is off (the claim's ablation).
-    if model == "cf-lstm" and "model.matching=none" not in overrides:
+    # CF-LSTM trains against the teacher, unless its matching is off (the claim's ablation),
+    # read as cftraj train reads the overrides.
+    matching = parse_overrides(overrides).get("model", {}).get("matching")
+    if model == "cf-lstm" and matching != "none":
         cmd += ["--teacher", str(args.out / "teacher")]
     for override in overrides:
         cmd += ["--set", override]

@@ -37,6 +37,9 @@ def test_matching_none_gets_no_teacher():
     cmd = convergence.train_command(_args(["cf-lstm:model.matching=none"]), "cf-lstm")
     assert "--teacher" not in cmd
     assert cmd[cmd.index("model.matching=none") - 1] == "--set"
+    # Spelt as the packaged provenance spells it (a quoted YAML string), likewise.
+    quoted = convergence.train_command(_args(['cf-lstm:model.matching="none"']), "cf-lstm")
+    assert "--teacher" not in quoted
 
 
 def test_other_models_get_no_teacher():
