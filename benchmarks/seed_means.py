@@ -16,7 +16,7 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
+from cftraj.results import aggregate, metric
 
 #: (column, metrics path, scale, decimals)
 COLUMNS = (
@@ -27,28 +27,20 @@ COLUMNS = (
 )
 
 
-def average_metrics(path: Path) -> dict:
-    """The ``average`` entry's metrics of one ``--split all`` evaluation."""
+def average_entry(path: Path) -> dict:
+    """The ``average`` entry of one ``--split all`` evaluation, each column's metric in it."""
     if not path.is_file():
         raise SystemExit(f"{path}: no such evaluation (cftraj evaluate --out)")
     entries = json.loads(path.read_text())
     if not isinstance(entries, list):
         raise SystemExit(f"{path}: one split only; evaluate with --split all")
-    for e in entries:
-        if e.get("split") == "average":
-            return e["metrics"]
-    raise SystemExit(f"{path}: no 'average' entry (evaluate with --split all)")
-
-
-def values(metrics: dict) -> list[float]:
-    """The row of one evaluation, in ``COLUMNS`` order."""
-    row = []
-    for _name, keys, scale, _decimals in COLUMNS:
-        node = metrics
-        for key in keys:
-            node = node[key]
-        row.append(float(node) * scale)
-    return row
+    entry = next((e for e in entries if e.get("split") == "average"), None)
+    if entry is None:
+        raise SystemExit(f"{path}: no 'average' entry (evaluate with --split all)")
+    for _name, keys, _scale, _decimals in COLUMNS:
+        if metric(entry, *keys) is None:
+            raise SystemExit(f"{path}: no {'/'.join(keys)} in its average entry")
+    return entry
 
 
 def parse_variant(text: str) -> tuple[str, list[Path]]:
@@ -64,15 +56,15 @@ def markdown(variants: list[tuple[str, list[Path]]]) -> str:
     lines = [f"| variant | seeds | {cols} |", "|---|---:|" + "---:|" * len(COLUMNS)]
     per_file = []
     for label, paths in variants:
-        rows = np.array([values(average_metrics(p)) for p in paths])
-        mean = rows.mean(0)
-        std = rows.std(0, ddof=1) if len(rows) > 1 else np.zeros(len(COLUMNS))
-        cells = " | ".join(
-            f"{m:.{c[3]}f} ± {s:.{c[3]}f}" for m, s, c in zip(mean, std, COLUMNS, strict=True)
-        )
-        lines.append(f"| {label} | {len(rows)} | {cells} |")
-        for p, r in zip(paths, rows, strict=True):
-            cells = " | ".join(f"{v:.{c[3]}f}" for v, c in zip(r, COLUMNS, strict=True))
+        entries = [{**average_entry(p), "variant": label} for p in paths]
+        cells = []
+        for _name, keys, scale, decimals in COLUMNS:
+            # The benchmark's own mean ± std over seeds (sample std; 0 for one seed).
+            mean, std, _n = aggregate(entries, *keys, scale=scale)[(label, "average")]
+            cells.append(f"{mean:.{decimals}f} ± {std:.{decimals}f}")
+        lines.append(f"| {label} | {len(paths)} | {' | '.join(cells)} |")
+        for p, e in zip(paths, entries, strict=True):
+            cells = " | ".join(f"{metric(e, *c[1]) * c[2]:.{c[3]}f}" for c in COLUMNS)
             per_file.append(f"| {label} | {p} | {cells} |")
     lines += ["", f"| variant | file | {cols} |", "|---|---|" + "---:|" * len(COLUMNS)]
     return "\n".join(lines + per_file) + "\n"

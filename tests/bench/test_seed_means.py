@@ -53,8 +53,8 @@ def test_bad_inputs_are_named(tmp_path: Path) -> None:
     with pytest.raises(SystemExit, match="expected LABEL=FILE"):
         seed_means.parse_variant("gmm")
     with pytest.raises(SystemExit, match="no such evaluation"):
-        seed_means.average_metrics(tmp_path / "missing.json")
+        seed_means.average_entry(tmp_path / "missing.json")
     one = tmp_path / "one.json"
     one.write_text(json.dumps({"split": "test", "metrics": {}}))
     with pytest.raises(SystemExit, match="--split all"):
-        seed_means.average_metrics(one)
+        seed_means.average_entry(one)
