@@ -4,13 +4,14 @@ agent and joint, and the joint samples' collision rate, for each sampling design
     python benchmarks/ethucy_sampling.py --runs /tmp/eth_cf --out /tmp/eth_sampling \
         [--models cf-lstm cv-sampled s-gan] [--parts val test] [--samples 20] \
         [--designs window:sobol ...] [--spreads 0.8 1.0 ...] \
-        [--shapes gaussian polar] [--means selected network] [--test-chosen]
+        [--shapes gaussian polar polar-window] [--means selected network] [--test-chosen]
 
 A design is a coupling (``agent``: independent draws per agent; ``window``: a window's
 agents share them), a draw (``iid`` or ``sobol``) and a spread (a factor on the draws:
 ``--sample-spread``; S-GAN takes none), and for the models that sample their predicted
-Gaussians a shape (``gaussian``, or ``polar``: the mean's motion turned and stretched)
-and the mean drawn around (the joint selection's ``selected``, or the ``network``'s
+Gaussians a shape (``gaussian``; ``polar``: the mean's motion turned and stretched;
+``polar-window``: the same with one angle and speed spread per window) and the mean
+drawn around (the joint selection's ``selected``, or the ``network``'s
 own); see docs/baselines.md, *How the samples are drawn*.  Each model is evaluated
 on each scene with each design it takes (S-GAN: the couplings only), on the
 validation windows of the split's training scenes

@@ -26,7 +26,7 @@ Draws = Literal["iid", "sobol"]
 #: How the draws of a scene window's agents relate: independent, or shared.
 Coupling = Literal["agent", "window"]
 #: How the evaluation samples of the predicted Gaussians are shaped (``eval_shape``).
-EvalShape = Literal["gaussian", "polar"]
+EvalShape = Literal["gaussian", "polar", "polar-window"]
 #: The mean those samples are drawn around (``eval_mean``).
 EvalMean = Literal["selected", "network"]
 

@@ -112,7 +112,9 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             (the mean's own motion turned and stretched, by angle and speed spreads read
             off its Gaussian at the horizon, as ``cv-sampled`` turns constant velocity:
             :func:`~cftraj.models.components.polar_samples`; a mean standing still stays
-            still; ``cftraj evaluate --sample-shape``).
+            still; ``cftraj evaluate --sample-shape``) or ``polar-window`` (polar, with
+            one angle and one speed spread per scene window, read off the sums of its
+            agents' spreads and motions).
         eval_mean: the mean those samples are drawn around: ``selected`` (the joint
             selection's choice, the point prediction) or ``network`` (the network's own
             mean, before the selection moves it away from collisions; the same without a
@@ -351,9 +353,13 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             window = cfg.eval_coupling == "window"
             groups = (batch.window, batch.num_windows) if window else None
             kw = {"spread": cfg.eval_spread, "groups": groups, "draws": cfg.eval_draws}
-            if cfg.eval_shape == "polar":
+            if cfg.eval_shape in ("polar", "polar-window"):
                 last = last_position(batch)
-                samples, _ = polar_samples(around, last, cfg.eval_samples, gen, **kw)
+                shared = (batch.window, batch.num_windows)
+                shared_spreads = shared if cfg.eval_shape == "polar-window" else None
+                samples, _ = polar_samples(
+                    around, last, cfg.eval_samples, gen, spread_groups=shared_spreads, **kw
+                )
             else:
                 headings = last_heading(batch) if window else None
                 samples, _ = coherent_samples(

@@ -231,6 +231,31 @@ def test_polar_samples_clip_the_speed_factor_and_share_a_windows_draws() -> None
     torch.testing.assert_close(turn0[moving] / a0, turn1[moving] / a1)
 
 
+def test_polar_samples_with_shared_spreads_turn_a_window_alike() -> None:
+    # Two walkers of one window, 4 m and 1 m of motion with their own spreads, and a
+    # walker of another window; the shared spreads are the window's sums' (numpy).
+    rows = [(4.0, 0.4, 0.3), (1.0, 0.5, 0.6), (2.0, 0.2, 0.1)]
+    g = torch.cat([_straight(*r) for r in rows])
+    last = torch.zeros(3, 2, dtype=torch.float64)
+    window = (torch.tensor([0, 0, 1]), 2)
+    gen = torch.Generator().manual_seed(5)
+    samples, _ = polar_samples(g, last, 20_000, gen, groups=window, spread_groups=window)
+    end, mean_end = samples[:, :, -1], g[:, None, -1, :2]
+    turn = torch.atan2(end[..., 1], end[..., 0]) - torch.atan2(mean_end[..., 1], mean_end[..., 0])
+    stretch = end.norm(dim=-1) / mean_end.norm(dim=-1)
+    # Shared draws and shared spreads: both rows of window 0 turn and stretch alike.
+    torch.testing.assert_close(turn[0], turn[1])
+    torch.testing.assert_close(stretch[0], stretch[1])
+    a = np.arctan2(0.3 + 0.6, 4.0 + 1.0)
+    v = (0.4 + 0.5) / max(4.0 + 1.0, 0.4 + 0.5)
+    np.testing.assert_allclose([turn[0].std(), stretch[0].std()], [a, v], rtol=0.03)
+    # A window of one row keeps that row's own spreads: as without spread_groups.
+    gen = torch.Generator().manual_seed(5)
+    own, _ = polar_samples(g, last, 20_000, gen, groups=window)
+    torch.testing.assert_close(samples[2], own[2])
+    assert not torch.allclose(samples[0], own[0])
+
+
 def test_a_models_eval_shape_and_mean_choose_its_samples() -> None:
     grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
     ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.3})

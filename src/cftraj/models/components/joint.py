@@ -118,6 +118,7 @@ def polar_samples(
     spread: float = 1.0,
     groups: tuple[Tensor, int] | None = None,
     draws: str = "iid",
+    spread_groups: tuple[Tensor, int] | None = None,
 ) -> tuple[Tensor, Tensor]:
     """``k`` samples per row that turn and scale the predicted mean's own motion.
 
@@ -139,9 +140,21 @@ def polar_samples(
     are not exactly Gaussian.  ``spread``, ``groups`` and ``draws`` are as there
     (``z`` = (angle, speed) standard normal pairs); the scores are ``-|z|^2 / 2``.
 
+    With ``spread_groups`` the rows of a group (e.g. a scene window) share one angle
+    spread and one speed spread, read off the group's sums,
+
+        a = atan(sum sigma_across / sum |d|),   v = sum sigma_along / max(sum |d|, sum sigma_along)
+
+    so, with the group's draws shared too (``groups``), joint sample ``k`` turns every
+    moving row by the same angle and stretches it by the same factor, as
+    ``cv-sampled``'s coupled draws do; the sums weight each row by its motion, so a
+    row standing still neither widens nor narrows the others'.
+
     Args:
         gaussian: ``(N, F, 5)`` ``(mu_x, mu_y, sigma_x, sigma_y, rho)``, metres.
         last: ``(N, 2)`` the last observed positions, metres.
+        spread_groups: ``(index, count)``, ``(N,)`` int64 group of each row and the
+            number of groups, or None (each row its own spreads).
 
     Returns:
         ``(N, k, F, 2)`` samples (metres) and ``(N, k)`` scores.
@@ -154,6 +167,13 @@ def polar_samples(
     heading, _ = step_headings(d, torch.ones_like(length, dtype=torch.bool), tiny)
     local = rotate_gaussian(gaussian[:, -1:], heading[:, 0], -heading[:, 1])[:, 0]
     along, across = local[:, 2], local[:, 3]  # the spreads along and across the motion
+    if spread_groups is not None:
+        index, count = spread_groups
+
+        def summed(x: Tensor) -> Tensor:
+            return x.new_zeros(count).index_add(0, index, x)[index]
+
+        along, across, length = summed(along), summed(across), summed(length)
     a = torch.atan2(across, length)
     v = along / torch.maximum(length, along).clamp_min(tiny)
     angle = z[..., 0] * a[:, None]
