@@ -68,8 +68,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=EVAL_SHAPES,
         default=None,
         help="the Gaussian models' samples as their Gaussians' (gaussian) or as the mean's "
-        "own motion turned and stretched by spreads read off them (polar), one angle and "
-        "speed spread per scene window (polar-window; eval_shape)",
+        "own motion turned and stretched by spreads read off them (polar), or so with one "
+        "angle and one speed spread per scene window (polar-window; eval_shape)",
     )
     p.add_argument(
         "--sample-mean",
