@@ -355,10 +355,10 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             kw = {"spread": cfg.eval_spread, "groups": groups, "draws": cfg.eval_draws}
             if cfg.eval_shape in ("polar", "polar-window"):
                 last = last_position(batch)
-                shared = (batch.window, batch.num_windows)
-                shared_spreads = shared if cfg.eval_shape == "polar-window" else None
+                per_window = cfg.eval_shape == "polar-window"
+                spread_groups = (batch.window, batch.num_windows) if per_window else None
                 samples, _ = polar_samples(
-                    around, last, cfg.eval_samples, gen, spread_groups=shared_spreads, **kw
+                    around, last, cfg.eval_samples, gen, spread_groups=spread_groups, **kw
                 )
             else:
                 headings = last_heading(batch) if window else None
