@@ -263,9 +263,10 @@ def test_a_models_eval_shape_and_mean_choose_its_samples() -> None:
     cfg = {"hidden_dim": 16, "eval_samples": 6, "joint_samples": 16, "joint_collision_weight": 1e3}
     base = build_model("v-lstm", cfg, ctx).eval()
     polar = build_model("v-lstm", {**cfg, "eval_shape": "polar"}, ctx).eval()
+    windowed = build_model("v-lstm", {**cfg, "eval_shape": "polar-window"}, ctx).eval()
     network = build_model("v-lstm", {**cfg, "eval_mean": "network"}, ctx).eval()
     plain = build_model("v-lstm", {"hidden_dim": 16}, ctx).eval()
-    for m in (polar, network, plain):
+    for m in (polar, windowed, network, plain):
         m.load_state_dict(base.state_dict())
     # Two crowded windows: agents within a few metres of each other.
     batch = random_batch(4, [3, 4])
@@ -276,6 +277,10 @@ def test_a_models_eval_shape_and_mean_choose_its_samples() -> None:
     gen = torch.Generator().manual_seed(int(batch.window_index[0]) + 1)
     want, _ = polar_samples(b.gaussian, batch.hist[:, -1], 6, gen)
     torch.testing.assert_close(p.samples, want)  # around the selected mean, polar
+    gen = torch.Generator().manual_seed(int(batch.window_index[0]) + 1)
+    shared = (batch.window, batch.num_windows)
+    want, _ = polar_samples(b.gaussian, batch.hist[:, -1], 6, gen, spread_groups=shared)
+    torch.testing.assert_close(windowed.predict(batch).samples, want)  # one spread per window
     gen = torch.Generator().manual_seed(int(batch.window_index[0]) + 1)
     want, _ = coherent_samples(own.gaussian, 6, gen)
     torch.testing.assert_close(n.samples, want)  # around the network's own mean
