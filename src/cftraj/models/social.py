@@ -65,7 +65,7 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
         pooling: ``social-conv`` (CS-LSTM), ``social`` (S-LSTM) or ``none`` (V-LSTM).
         grid: overrides the dataset's neighbour grid (GridSpec keyword arguments).
         residual, frame, pos_scale: see :class:`~cftraj.models.components.FrameConfig`.
-        augment_rotation, augment_mirror: see
+        augment_rotation, augment_mirror, augment_speed: see
             :class:`~cftraj.models.components.AugmentConfig`.
         train_rows: rows trained on: ``all`` (every agent, the default), ``focal``
             (agents observed over the whole history) or ``ego`` (each window's first
@@ -190,6 +190,7 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
     joint_seed: int = 0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.nll_trains_means and self.mse_weight == 0 and self.ade_weight == 0:
             raise ValueError(
                 "nll_trains_means=false needs a point loss to train the means: set "

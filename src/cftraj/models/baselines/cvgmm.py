@@ -79,7 +79,8 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
             at the last).
         eval_samples: samples per row in eval mode (K).
         eval_seed: seed of the evaluation draws.
-        residual, frame, pos_scale, augment_rotation, augment_mirror: the shared ones.
+        residual, frame, pos_scale, augment_rotation, augment_mirror, augment_speed: the
+            shared ones.
     """
 
     components: int = 4
@@ -96,6 +97,7 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
     eval_seed: int = 0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if min(self.components, self.hist_points, self.eval_samples, self.vim_stride) < 1:
             raise ValueError("components, hist_points, eval_samples and vim_stride must be >= 1")
         if not self.reg_covar > 0 or not self.vim_scale > 0 or self.vim_iterations < 0:

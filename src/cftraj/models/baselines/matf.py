@@ -79,7 +79,8 @@ class MATFConfig(FrameConfig, AugmentConfig):
         g_clip: max gradient norm of the generator (0: no clipping).
         real_label: target of real tracks for the discriminator.
         eval_seed: seed of the evaluation noise.
-        residual, frame, pos_scale, augment_rotation, augment_mirror: the shared ones.
+        residual, frame, pos_scale, augment_rotation, augment_mirror, augment_speed: the
+            shared ones.
     """
 
     embed_dim: int = 16
@@ -103,6 +104,7 @@ class MATFConfig(FrameConfig, AugmentConfig):
     eval_seed: int = 0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_adversarial_config(self)
         if self.noise_dim < 0 or min(self.tensor_lon, self.tensor_lat) < 1:
             raise ValueError("noise_dim must be >= 0 and the tensor at least 1 x 1 cells")

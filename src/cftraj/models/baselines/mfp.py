@@ -83,7 +83,7 @@ class MFPConfig(FrameConfig, AugmentConfig):
             few large errors leave the many predictable agents' means with little
             gradient (docs/training.md; the same choice as the LSTM family's).
         residual, frame, pos_scale: see :class:`~cftraj.models.components.FrameConfig`.
-        augment_rotation, augment_mirror: see
+        augment_rotation, augment_mirror, augment_speed: see
             :class:`~cftraj.models.components.AugmentConfig`.
     """
 
@@ -97,6 +97,7 @@ class MFPConfig(FrameConfig, AugmentConfig):
     nll_trains_means: bool = True
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.num_modes < 1:
             raise ValueError(f"num_modes must be >= 1, got {self.num_modes}")
         if self.ade_weight < 0:

@@ -121,6 +121,7 @@ class SGANConfig(FrameConfig, AugmentConfig):
     residual: bool = False
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not 0 <= self.noise_dim < self.decoder_dim:
             raise ValueError(
                 f"noise_dim must be in [0, decoder_dim={self.decoder_dim}), got {self.noise_dim}"

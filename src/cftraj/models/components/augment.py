@@ -18,6 +18,17 @@ layouts make one side more common than the other.  The same argument makes the l
 the original targets of the reflected-back predictions the loss on the reflected
 window.  Rows that carry road-relative extras (NGSIM's lane-grid cells and lane-change
 labels) cannot be reflected without swapping their lanes, so those batches are refused.
+
+A speed change (:func:`with_random_speed`) scales every row's motion about its own
+last observed position by one random factor per window: the window's agents all walk
+``s`` times as fast (and as far) from where they now stand, as if the scene had been
+recorded at another frame rate.  The five ETH/UCY scenes walk at different speeds, so
+a model trained on four meets speeds at test that it rarely saw; scaling teaches it
+that a faster walker's spread grows with its motion.  A prediction maps back exactly
+(offsets from the last position divided by ``s``, a Gaussian's sigmas too).  The
+Gaussian NLL of the mapped-back prediction on the original target is that on the
+scaled window less ``2 log s`` per point, a constant, so its gradients are the scaled
+window's; a point loss (the ADE) is the scaled window's divided by ``s``.
 """
 
 from __future__ import annotations
@@ -41,13 +52,17 @@ __all__ = [
     "mirror_batch",
     "mirror_output",
     "random_angles",
+    "random_speed_factors",
     "rotate_batch",
     "rotate_gaussian",
     "rotate_output",
     "rotate_points",
+    "scale_motion_batch",
+    "scale_motion_output",
     "with_augmentation",
     "with_random_mirror",
     "with_random_rotation",
+    "with_random_speed",
 ]
 
 #: Extras whose values are tied to the road's left and right (lane grid, lane changes).
@@ -63,10 +78,17 @@ class AugmentConfig:
             origin (models reading heading-aligned frames are invariant to it).
         augment_mirror: reflect each training window with probability 1/2
             (:func:`with_random_mirror`; not for lane-grid data).
+        augment_speed: the largest speed factor of :func:`with_random_speed` (each
+            training window's factor log-uniform in ``[1 / m, m]``); 1 is off.
     """
 
     augment_rotation: bool = False
     augment_mirror: bool = False
+    augment_speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.augment_speed >= 1.0:
+            raise ValueError(f"augment_speed must be >= 1 (1 is off), got {self.augment_speed}")
 
 
 def random_angles(batch: SceneBatch, generator: torch.Generator | None = None) -> Tensor:
@@ -175,15 +197,74 @@ def with_random_mirror(
     return mirror_output(predict(mirror_batch(batch, flip)), batch, flip)
 
 
+def random_speed_factors(
+    batch: SceneBatch, largest: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """``(B,)`` factors log-uniform in ``[1 / largest, largest]``, one per window."""
+    u = torch.rand(batch.num_windows, generator=generator, device=batch.hist.device)
+    return torch.exp((2.0 * u - 1.0) * math.log(largest)).to(batch.hist.dtype)
+
+
+def _scale_about(x: Tensor, last: Tensor, factor: Tensor) -> Tensor:
+    """``last + factor * (x - last)``; ``x`` ``(N, ..., 2)``, ``last`` ``(N, 2)``,
+    ``factor`` ``(N,)``."""
+    shape = (x.shape[0],) + (1,) * (x.ndim - 2) + (2,)
+    last = last.reshape(shape)
+    return last + factor.reshape(shape[:-1] + (1,)) * (x - last)
+
+
+def scale_motion_batch(batch: SceneBatch, factors: Tensor) -> SceneBatch:
+    """The batch with every row of window ``b`` moving ``factors[b]`` times as fast:
+    its observed and future positions scaled about its last observed one (invalid
+    steps keep their zeros), its velocities by the factor; ``factors`` is ``(B,)``."""
+    f = factors[batch.window]
+    last = batch.hist[:, -1]
+    hist = torch.where(batch.hist_valid[..., None], _scale_about(batch.hist, last, f), batch.hist)
+    fut = torch.where(batch.fut_valid[..., None], _scale_about(batch.fut, last, f), batch.fut)
+    return replace(batch, hist=hist, hist_vel=batch.hist_vel * f[:, None, None], fut=fut)
+
+
+def scale_motion_output(out: ModelOutput, batch: SceneBatch, factors: Tensor) -> ModelOutput:
+    """Predictions made on :func:`scale_motion_batch` (``batch`` is the unscaled one)
+    mapped back: offsets from each row's last observed position, and a Gaussian's
+    sigmas, divided by its window's factor (``rho`` unchanged); ``aux`` as it is."""
+    inv = 1.0 / factors[batch.window]
+    last = batch.hist[:, -1]
+
+    def points(x: Tensor | None) -> Tensor | None:
+        return None if x is None else _scale_about(x, last, inv)
+
+    gaussian = out.gaussian
+    if gaussian is not None:
+        sig = gaussian[..., 2:4] * inv.reshape((-1,) + (1,) * (gaussian.ndim - 1))
+        gaussian = torch.cat([points(gaussian[..., :2]), sig, gaussian[..., 4:]], dim=-1)
+    return ModelOutput(
+        mean=points(out.mean), gaussian=gaussian, samples=points(out.samples), aux=out.aux
+    )
+
+
+def with_random_speed(
+    predict: Callable[[SceneBatch], ModelOutput], batch: SceneBatch, largest: float
+) -> ModelOutput:
+    """``predict`` on a copy of ``batch`` whose windows each move a random factor
+    (:func:`random_speed_factors`) as fast, predictions mapped back."""
+    factors = random_speed_factors(batch, largest)
+    return scale_motion_output(predict(scale_motion_batch(batch, factors)), batch, factors)
+
+
 def with_augmentation(
     predict: Callable[[SceneBatch], ModelOutput],
     batch: SceneBatch,
     *,
     rotation: bool = False,
     mirror: bool = False,
+    speed: float = 1.0,
 ) -> ModelOutput:
     """``predict`` on ``batch`` under the chosen random augmentations (a reflection
-    after a rotation: a reflection across a random axis when both are on)."""
+    after a rotation: a reflection across a random axis when both are on; the speed
+    change, which commutes with both, innermost)."""
+    if speed > 1.0:
+        predict = partial(with_random_speed, predict, largest=speed)
     if mirror:
         predict = partial(with_random_mirror, predict)
     if rotation:
@@ -199,9 +280,15 @@ def augmented_forward(
 ) -> ModelOutput:
     """``forward(batch)``, under ``config``'s augmentations while ``training``; predictions
     come back in the original window's axes, so losses use the original targets."""
-    if training and (config.augment_rotation or config.augment_mirror):
+    if training and (
+        config.augment_rotation or config.augment_mirror or config.augment_speed > 1.0
+    ):
         return with_augmentation(
-            forward, batch, rotation=config.augment_rotation, mirror=config.augment_mirror
+            forward,
+            batch,
+            rotation=config.augment_rotation,
+            mirror=config.augment_mirror,
+            speed=config.augment_speed,
         )
     return forward(batch)
 
@@ -209,7 +296,10 @@ def augmented_forward(
 def augment_batch(batch: SceneBatch, config: AugmentConfig) -> SceneBatch:
     """``batch`` under ``config``'s augmentations, for training steps that never map a
     prediction back (an adversarial step judges the transformed window as a whole):
-    a rotation by a random angle per window, then a reflection of half the windows."""
+    a speed change per window, a rotation by a random angle per window, then a
+    reflection of half the windows."""
+    if config.augment_speed > 1.0:
+        batch = scale_motion_batch(batch, random_speed_factors(batch, config.augment_speed))
     if config.augment_rotation:
         batch = rotate_batch(batch, random_angles(batch))
     if config.augment_mirror:
