@@ -5,9 +5,12 @@ last observed speed: what its samples' spread is made of.
         [--dataset ethucy] [--data-dir ../shared/data/ethucy] [--split zara1] [--part test]
 
 Predicts every row of the split's windows with the run's network (no joint selection,
-so the means are the network's own) and prints, per band of last observed speed, the
-rows, the mean length of the predicted mean's displacement to the horizon ``|d|``, and
-the mean horizon spread ``sqrt(sigma_x^2 + sigma_y^2)``.  A Gaussian sample moves a row
+so the means are the network's own) and prints, over the evaluated rows (agents present
+in every frame of the window, as the metrics count them), per band of last observed
+speed: the rows, the mean length of the predicted mean's displacement to the horizon
+``|d|``, the mean horizon spread ``sqrt(sigma_x^2 + sigma_y^2)``, and the mean distance
+from the predicted mean to the true position at the horizon (the spread's target: for
+a calibrated Gaussian the two are alike).  A Gaussian sample moves a row
 by about its spread whatever its speed; ``--sample-shape polar`` moves it by at most
 about its ``|d|`` (docs/baselines.md, *Polar draws*).
 """
@@ -44,23 +47,29 @@ def main() -> None:
     cfg.joint_samples, cfg.eval_samples = 0, 0
     split = args.split or args.run.name
     windows = info.load(args.data_dir, split, args.part)
-    speed, length, spread = [], [], []
+    speed, length, spread, error = [], [], [], []
     for batch in iter_batches(windows, args.batch_size):
-        g = predictor.predict(batch).gaussian[:, -1]
-        last = batch.hist[:, -1]
-        speed.append((last - batch.hist[:, -2]).norm(dim=-1) / batch.dt)
+        rows = batch.focal
+        g = predictor.predict(batch).gaussian[rows, -1]
+        hist = batch.hist[rows]
+        last = hist[:, -1]
+        speed.append((last - hist[:, -2]).norm(dim=-1) / batch.dt)
         length.append((g[:, :2] - last).norm(dim=-1))
         spread.append(torch.sqrt(g[:, 2] ** 2 + g[:, 3] ** 2))
-    speed, length, spread = (torch.cat(x) for x in (speed, length, spread))
+        error.append((g[:, :2] - batch.fut[rows, -1]).norm(dim=-1))
+    speed, length, spread, error = (torch.cat(x) for x in (speed, length, spread, error))
     print(f"{args.run} on {info.name}/{split}, {args.part}")
-    print("| last speed (m/s) | rows | mean \\|d\\| (m) | mean horizon spread (m) |")
-    print("|---|---:|---:|---:|")
+    print(
+        "| last speed (m/s) | rows | mean \\|d\\| (m) | mean horizon spread (m) "
+        "| mean horizon error (m) |"
+    )
+    print("|---|---:|---:|---:|---:|")
     for lo, hi in BANDS:
         band = (speed >= lo) & (speed < hi)
         if band.any():
             print(
                 f"| {lo:g}-{hi:g} | {int(band.sum())} | {float(length[band].mean()):.2f} | "
-                f"{float(spread[band].mean()):.2f} |"
+                f"{float(spread[band].mean()):.2f} | {float(error[band].mean()):.2f} |"
             )
 
 
