@@ -42,7 +42,7 @@ import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
-from cftraj.models.components.frames import rotate_gaussian, rotate_points
+from cftraj.models.components.frames import last_position, rotate_gaussian, rotate_points
 from cftraj.models.learned import ModelOutput
 
 __all__ = [
@@ -218,7 +218,7 @@ def scale_motion_batch(batch: SceneBatch, factors: Tensor) -> SceneBatch:
     its observed and future positions scaled about its last observed one (invalid
     steps keep their zeros), its velocities by the factor; ``factors`` is ``(B,)``."""
     f = factors[batch.window]
-    last = batch.hist[:, -1]
+    last = last_position(batch)
     hist = torch.where(batch.hist_valid[..., None], _scale_about(batch.hist, last, f), batch.hist)
     fut = torch.where(batch.fut_valid[..., None], _scale_about(batch.fut, last, f), batch.fut)
     return replace(batch, hist=hist, hist_vel=batch.hist_vel * f[:, None, None], fut=fut)
@@ -229,7 +229,7 @@ def scale_motion_output(out: ModelOutput, batch: SceneBatch, factors: Tensor) ->
     mapped back: offsets from each row's last observed position, and a Gaussian's
     sigmas, divided by its window's factor (``rho`` unchanged); ``aux`` as it is."""
     inv = 1.0 / factors[batch.window]
-    last = batch.hist[:, -1]
+    last = last_position(batch)
 
     def points(x: Tensor | None) -> Tensor | None:
         return None if x is None else _scale_about(x, last, inv)
@@ -280,17 +280,15 @@ def augmented_forward(
 ) -> ModelOutput:
     """``forward(batch)``, under ``config``'s augmentations while ``training``; predictions
     come back in the original window's axes, so losses use the original targets."""
-    if training and (
-        config.augment_rotation or config.augment_mirror or config.augment_speed > 1.0
-    ):
-        return with_augmentation(
-            forward,
-            batch,
-            rotation=config.augment_rotation,
-            mirror=config.augment_mirror,
-            speed=config.augment_speed,
-        )
-    return forward(batch)
+    if not training:
+        return forward(batch)
+    return with_augmentation(
+        forward,
+        batch,
+        rotation=config.augment_rotation,
+        mirror=config.augment_mirror,
+        speed=config.augment_speed,
+    )
 
 
 def augment_batch(batch: SceneBatch, config: AugmentConfig) -> SceneBatch:
