@@ -97,6 +97,35 @@ def test_cosine_steps_anneal_then_hold_and_survive_a_resume(
         effective_config("v-lstm", overrides={"train": {"cosine_steps": 0}})
 
 
+def test_adversarial_schedule_counts_optimiser_steps(
+    tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    import lightning.pytorch as pl
+
+    # S-GAN takes d_steps + g_steps = 3 optimiser steps per batch: a budget of 30 steps
+    # is 10 batches, and its cosine over those 30 steps ends at its floor (it once
+    # advanced once per batch, so that the rate ended at 0.9 of its peak).
+    seen: list[tuple[int, float]] = []
+
+    class Rate(pl.Callback):
+        def on_train_batch_start(self, trainer, *args):  # noqa: ANN001, ANN002, ANN201
+            seen.append((trainer.global_step, trainer.optimizers[0].param_groups[0]["lr"]))
+
+    overrides = {
+        "model": {"pool_hidden_dim": 16, "k": 2, "eval_samples": 2},
+        "train": {"batch_size": 16, "lr": 3e-3, "max_steps": 30, "max_epochs": 50,
+                  "warmup_steps": 3, "min_lr_ratio": 0.1},
+    }  # fmt: skip
+    with with_callback(Rate()):
+        run = train("s-gan", "toy", tmp_path, tmp_path / "gan", overrides=overrides, **KW)
+    assert [step for step, _ in seen] == list(range(0, 30, 3))
+    for step, lr in seen:
+        assert lr == pytest.approx(3e-3 * cosine_factor(step, 30, 3, 0.1), rel=1e-6), step
+    last_d = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    rates = [s["_last_lr"][0] for s in last_d["lr_schedulers"]]
+    assert rates == pytest.approx([3e-4, 3e-4])  # both optimisers at the floor
+
+
 def test_warm_up_is_at_most_a_tenth_of_the_budget(tmp_path: Path, toy_dataset: DatasetInfo) -> None:
     run = _train(tmp_path, "short", max_steps=20, warmup_steps=100, min_lr_ratio=0.1)
     first = next(r for r in metric_rows(run) if r.get("lr"))

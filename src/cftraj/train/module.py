@@ -97,10 +97,14 @@ class LitModel(pl.LightningModule):
     def training_step(self, batch: SceneBatch, batch_idx: int) -> Tensor | None:
         if self.model.adversarial:
             gan = cast(Adversarial, self.model)
+            before = self.trainer.global_step
             losses = adversarial_step(gan, batch, self.optimizers(), self.manual_backward)
-            # Manual optimisation: the schedules advance here, once per batch.
-            for sched in self.lr_schedulers():  # type: ignore[union-attr]
-                sched.step()
+            # Manual optimisation: the schedules advance here, once per optimiser step
+            # taken (d_steps + g_steps per batch), so that warm-up and cosine lengths
+            # count optimiser steps, as max_steps and cosine_steps do.
+            for _ in range(self.trainer.global_step - before):
+                for sched in self.lr_schedulers():  # type: ignore[union-attr]
+                    sched.step()
             for key, value in losses.items():
                 self.log(
                     f"train_{key}", value, batch_size=batch.num_windows, on_step=True, on_epoch=True
