@@ -104,7 +104,7 @@ def test_adversarial_schedule_counts_optimiser_steps(
 
     # S-GAN takes d_steps + g_steps = 3 optimiser steps per batch: a budget of 30 steps
     # is 10 batches, and its cosine over those 30 steps ends at its floor (it once
-    # advanced once per batch, so that the rate ended at 0.9 of its peak).
+    # advanced once per batch, so that the rate ended at 0.86 of its peak).
     seen: list[tuple[int, float]] = []
 
     class Rate(pl.Callback):
