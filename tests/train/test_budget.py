@@ -121,8 +121,8 @@ def test_adversarial_schedule_counts_optimiser_steps(
     assert [step for step, _ in seen] == list(range(0, 30, 3))
     for step, lr in seen:
         assert lr == pytest.approx(3e-3 * cosine_factor(step, 30, 3, 0.1), rel=1e-6), step
-    last_d = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
-    rates = [s["_last_lr"][0] for s in last_d["lr_schedulers"]]
+    checkpoint = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    rates = [s["_last_lr"][0] for s in checkpoint["lr_schedulers"]]
     assert rates == pytest.approx([3e-4, 3e-4])  # both optimisers at the floor
 
 
