@@ -30,6 +30,9 @@ import pytest
 import torch
 
 GOLDEN = Path(__file__).parent / "golden" / "models.json"
+#: A run folder written before the restructuring (a small CS-LSTM with sampling and joint
+#: selection settings in its model config): it must load and evaluate unchanged.
+OLD_RUN = Path(__file__).parent / "golden" / "old-run-cs-lstm"
 
 #: A few steps of each model: enough for every loss term and the weight average to act.
 TRAIN = {"max_steps": 4, "val_every_steps": 2, "batch_size": 8, "max_epochs": 2}
@@ -178,6 +181,7 @@ def record(tmp: Path) -> dict[str, Any]:
             continue
         predictor = load_predictor(name, pretrained=True)
         packaged[name] = prediction_digest(predictor.predict(fixed_scene(predictor.context.dt)))
+    metrics["old-run"] = _evaluate("cs-lstm", lambda: load_predictor(OLD_RUN), TOY, tmp)
     return {"weights": weights, "metrics": metrics, "packaged": packaged}
 
 

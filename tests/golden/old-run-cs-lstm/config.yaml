@@ -1,0 +1,45 @@
+model: cs-lstm
+dataset: toy
+split: main
+data_dir: /tmp/tmpc7rcpt7h
+teacher: null
+model_config:
+  embed_dim: 8
+  hidden_dim: 16
+  dyn_dim: 8
+  decoder_dim: 16
+  pooling: social-conv
+  use_maneuvers: false
+  train_rows: all
+  augment_rotation: false
+  frame: heading
+  ade_weight: 1.0
+  nll_trains_means: false
+  eval_samples: 2
+  joint_samples: 3
+  joint_spread: 0.5
+  eval_coupling: window
+train:
+  max_epochs: 100000
+  max_steps: 2
+  max_time: null
+  monitor: ade
+  val_every_steps: 2
+  batch_size: 8
+  lr: 0.003
+  weight_decay: 0.0
+  patience: 8
+  stop: patience
+  stop_rel: 0.01
+  seed: 0
+  grad_clip: 10.0
+  limit_train_batches: 1.0
+  limit_val_batches: 1.0
+  num_workers: 0
+  schedule: cosine
+  warmup_steps: 100
+  min_lr_ratio: 0.05
+  cosine_steps: null
+  plateau_factor: 0.5
+  plateau_patience: 3
+  ema_decay: 0.998
