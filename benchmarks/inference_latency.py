@@ -19,12 +19,14 @@ import pandas as pd
 import torch
 
 from cftraj.data.batch import scene_batch
+from cftraj.data.grid import GridSpec
 from cftraj.data.scene import scene_from_table
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext
 from cftraj.train.run import default_config
 
-GRID = {"kind": "metric", "n_lon": 13, "n_lat": 5, "cell_size": 4.6}
+GRID = GridSpec.metric(13, 5, 4.6)
 
 
 def road_scene(n_agents: int, seed: int = 0, n_frames: int = 40, dt: float = 0.1):
@@ -55,13 +57,13 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    ctx = ModelContext(n_hist=16, n_fut=25, dt=0.2, dataset="synthetic", grid=GRID, pos_scale=10.0)
+    ctx = ModelContext(WindowSpec(0.2, 16, 25), dataset="synthetic", grid=GRID, pos_scale=10.0)
     config = default_config(args.model).get("model", {})
     model = build_model(args.model, config, ctx).eval()
     print(f"{args.model}, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(f"{'agents':>7} {'median ms':>10} {'p90 ms':>8} {'agents/s':>10}")
     for n in [int(a) for a in args.agents.split(",")]:
-        batch = scene_batch(road_scene(n), ctx.n_hist, ctx.n_fut, ctx.dt)
+        batch = scene_batch(road_scene(n), ctx.window)
         with torch.inference_mode():
             for _ in range(5):
                 model.predict(batch)

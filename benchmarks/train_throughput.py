@@ -49,6 +49,7 @@ import torch
 
 from cftraj.config import parse_overrides
 from cftraj.data.batch import SceneBatch, WindowDataset, collate_windows, identity_collate
+from cftraj.data.grid import GridSpec
 from cftraj.data.windows import WindowSet, WindowSpec
 from cftraj.models import build_model
 from cftraj.models.learned import LearnedModel, ModelContext
@@ -134,9 +135,7 @@ def make_model(name: str, overrides: dict[str, Any]) -> LearnedModel:
     cfg = {**default_config(name).get("model", {}), **overrides}
     if "augment_rotation" in cfg:
         cfg["augment_rotation"] = overrides.get("augment_rotation", False)
-    context = ModelContext(
-        SPEC.n_hist, SPEC.n_fut, SPEC.dt, "highway", {"kind": "lane"}, pos_scale=10.0
-    )
+    context = ModelContext(SPEC, "highway", GridSpec.lane(), pos_scale=10.0)
     torch.manual_seed(0)
     model = build_model(name, cfg, context)
     if getattr(model, "needs_teacher", False):

@@ -89,8 +89,9 @@ import lightning.pytorch as pl
 from cftraj.data.batch import collate_windows
 from cftraj.data.registry import get_dataset
 from cftraj.models import build_model
+from cftraj.models.learned import ModelContext
 from cftraj.train.module import LitModel, WindowDataModule
-from cftraj.train.run import context_for, default_config
+from cftraj.train.run import default_config
 mode, data, batches, warmup = sys.argv[1], sys.argv[2], int(sys.argv[4]), int(sys.argv[5])
 logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
 warnings.filterwarnings("ignore")
@@ -98,7 +99,7 @@ info = get_dataset("ngsim")
 cfg = {**default_config("cs-lstm")["model"], "use_maneuvers": True, "train_rows": "ego"}
 part = "train" if mode == "train" else "test"
 ws = info.load(data, "all-locations", part)
-ctx = context_for("ngsim", ws, info.grid, info.pos_scale)
+ctx = ModelContext.of(info, ws)
 torch.manual_seed(0)
 model = build_model("cs-lstm", cfg, ctx)
 if mode == "train":

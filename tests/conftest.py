@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from cftraj.data import registry
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.scene import scene_from_table
 from cftraj.data.windows import WindowSet, WindowSpec, windows_from_scenes
@@ -52,7 +53,7 @@ TOY = DatasetInfo(
     horizons=(1.2, 2.4, 4.8),
     collision=CollisionGeometry("circle", 0.1),
     load=lambda data_dir, split, part: toy_windows(part),
-    grid={"kind": "metric", "n_lon": 9, "n_lat": 9, "cell_size": 1.0},
+    grid=GridSpec.metric(9, 9, 1.0),
 )
 
 

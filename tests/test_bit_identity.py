@@ -149,16 +149,17 @@ def record(tmp: Path) -> dict[str, Any]:
 
     from cftraj.data import registry
     from cftraj.data.registry import get_dataset
-    from cftraj.models import available_models, create_predictor, load_predictor
+    from cftraj.models import available_models, create_predictor, load_predictor, model_class
     from cftraj.models.pretrained import available_pretrained
     from tests.conftest import TOY
 
-    registry.DATASETS["toy"] = TOY
-    torch.set_num_threads(1)
+    assert registry.DATASETS.get("toy") is TOY, "register the toy dataset first"
     weights: dict[str, str] = {}
     metrics: dict[str, Any] = {}
     runs: dict[str, Path] = {}
-    order = ["teacher", *[m for m in available_models() if m != "teacher"]]
+    # The project's own models (tests register stand-ins of their own).
+    ours = [m for m in available_models() if model_class(m).__module__.startswith("cftraj.")]
+    order = ["teacher", *[m for m in ours if m != "teacher"]]
     gail = [m for m in order if m in ("gail-gru", "ps-gail")]
     ngsim = _ngsim_dir(tmp) if gail and _has_rl() else None
     for name in order:
@@ -231,7 +232,9 @@ def close(a: Any, b: Any, rel: float = 1e-3) -> list[str]:
 
 
 @pytest.mark.filterwarnings("ignore")
-def test_every_model_trains_and_evaluates_to_the_recorded_bits(tmp_path: Path) -> None:
+def test_every_model_trains_and_evaluates_to_the_recorded_bits(
+    tmp_path: Path, toy_dataset: Any
+) -> None:
     golden = json.loads(GOLDEN.read_text())
     now = record(tmp_path)
     reference = golden.get(capability())
@@ -255,8 +258,13 @@ def test_every_model_trains_and_evaluates_to_the_recorded_bits(tmp_path: Path) -
 def main() -> None:
     import tempfile
 
+    from cftraj.data import registry
+    from tests.conftest import TOY
+
     if sys.argv[1:] != ["--record"]:
         raise SystemExit("usage: python -m tests.test_bit_identity --record")
+    registry.DATASETS["toy"] = TOY
+    torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         now = record(Path(tmp))
     golden = json.loads(GOLDEN.read_text()) if GOLDEN.is_file() else {}

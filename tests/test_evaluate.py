@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from cftraj.cli import main
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import CollisionGeometry
 from cftraj.data.scene import scene_from_table
 from cftraj.data.windows import WindowSpec, make_windows
@@ -212,7 +213,7 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
     from cftraj.models import build_model
     from cftraj.models.learned import ModelContext
 
-    ctx = ModelContext(3, 3, 1.0, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0})
+    ctx = ModelContext(WindowSpec(1.0, 3, 3), grid=GridSpec.metric(5, 3, 2.0))
     model = build_model("v-lstm", {"hidden_dim": 8, "eval_samples": 4}, ctx)
     set_sampling(model, 0.5, "window")
     assert (model.config.eval_spread, model.config.eval_coupling) == (0.5, "window")
@@ -268,8 +269,8 @@ def test_selection_settings_reach_the_model_or_are_refused() -> None:
     from cftraj.models import build_model
     from cftraj.models.learned import ModelContext
 
-    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.1})
+    grid = GridSpec.metric(5, 3, 2.0)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid, collision=CollisionGeometry("circle", 0.1))
     model = build_model("v-lstm", {"hidden_dim": 8, "joint_samples": 8}, ctx)
     set_selection(model, 0.5, 3.0)
     assert (model.config.joint_spread, model.config.joint_collision_weight) == (0.5, 3.0)

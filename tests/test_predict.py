@@ -13,6 +13,7 @@ from cftraj.cli import main
 from cftraj.data.batch import scene_batch
 from cftraj.data.registry import DatasetInfo
 from cftraj.data.table import load_tracks
+from cftraj.data.windows import WindowSpec
 from cftraj.models import create_predictor
 from cftraj.predict import predict_scene
 
@@ -29,7 +30,7 @@ def write_tracks(tmp_path: Path) -> Path:
 
 def test_scene_batch_takes_the_last_frames(tmp_path: Path) -> None:
     scene = load_tracks(write_tracks(tmp_path), dt=0.2)  # decimated x2 for dt=0.4
-    batch = scene_batch(scene, n_hist=8, n_fut=12, dt=0.4)
+    batch = scene_batch(scene, WindowSpec(dt=0.4, n_hist=8, n_fut=12))
     present = scene.valid[:, -1]
     assert batch.num_rows == int(present.sum()) and not batch.fut_valid.any()
     rows = np.nonzero(present)[0]
@@ -38,7 +39,7 @@ def test_scene_batch_takes_the_last_frames(tmp_path: Path) -> None:
     ok = batch.hist_valid[:, -2].numpy()
     np.testing.assert_allclose(batch.hist[ok, -2].numpy(), scene.positions[rows[ok], -3])
     assert batch.hist_valid[-1].sum() == 1  # agent 99 has only the current point
-    ids, pred = predict_scene(create_predictor("cv"), scene, 8, 12, 0.4)
+    ids, pred = predict_scene(create_predictor("cv"), scene, WindowSpec(dt=0.4, n_hist=8, n_fut=12))
     assert list(ids) == list(scene.agent_ids[present]) and pred.mean.shape == (len(ids), 12, 2)
 
 

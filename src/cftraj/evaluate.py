@@ -23,7 +23,6 @@ every agent of a window), averaged over the ``K`` samples, and
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, nullcontext
@@ -190,7 +189,7 @@ class Evaluator:
         gt, gt_ok = batch.fut[f], batch.fut_valid[f]
         self.joint_min_ade.update(samples[f], gt, gt_ok, ptr)
         self.joint_min_fde.update(samples[f], gt, gt_ok, ptr)
-        hits = sample_collisions(batch, samples, dataclasses.asdict(self.geometry))  # (N, K)
+        hits = sample_collisions(batch, samples, self.geometry)  # (N, K)
         self.collisions_samples.update(hits[f].reshape(-1))
         best = joint_best_index(samples[f], gt, gt_ok, ptr)
         rows = torch.arange(int(f.sum()), device=f.device)

@@ -15,16 +15,18 @@ import torch
 
 from cftraj.data.batch import scene_batch
 from cftraj.data.scene import Scene
+from cftraj.data.windows import WindowSpec
 from cftraj.io import atomic_path
 from cftraj.models.base import Prediction, Predictor
 
 
 @torch.no_grad()
 def predict_scene(
-    predictor: Predictor, scene: Scene, n_hist: int, n_fut: int, dt: float
+    predictor: Predictor, scene: Scene, spec: WindowSpec
 ) -> tuple[np.ndarray, Prediction]:
-    """``(agent_ids (N,), prediction)`` for every agent present at the last frame."""
-    batch = scene_batch(scene, n_hist, n_fut, dt)
+    """``(agent_ids (N,), prediction)`` for every agent present at the last frame,
+    with ``spec``'s time step, history and future points."""
+    batch = scene_batch(scene, spec)
     ids = scene.agent_ids[scene.valid[:, -1]]
     return ids, predictor.predict(batch)
 

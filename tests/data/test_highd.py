@@ -414,7 +414,7 @@ def test_ind_and_round_take_centres_and_a_metric_grid(tmp_path: Path, dataset: s
     assert sub.agent_type.tolist() == [1, 4, 2]  # vehicle, truck, pedestrian
     np.testing.assert_allclose(sub.extent[0], [4.4, 1.8])
     info = get_dataset(dataset)
-    assert info.grid["kind"] == "metric"
+    assert info.grid is not None and info.grid.kind == "metric"
     assert info.splits_in(out) == ("all-recordings", "07")
     assert (
         info.load(out, "07", "test").num_windows

@@ -31,10 +31,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cftraj.data.ethucy import read_ethucy_file
+from cftraj.data.grid import GridSpec
 from cftraj.data.highd import HIGHD, discover_recordings, read_recording
 from cftraj.data.ngsim import clean_period, read_ngsim_csv, read_ngsim_txt
 from cftraj.data.scene import Scene, scene_from_table
 from cftraj.data.table import load_tracks
+from cftraj.data.windows import WindowSpec
 from cftraj.errors import CftrajError, CftrajWarning
 from cftraj.models import build_model, load_model
 from cftraj.models.learned import META_FILE, WEIGHTS_FILE, LearnedPredictor, ModelContext
@@ -145,11 +147,9 @@ def _saved_model(folder: Path) -> Path:
     if not (folder / WEIGHTS_FILE).is_file():
         torch.manual_seed(0)
         context = ModelContext(
-            n_hist=8,
-            n_fut=12,
-            dt=0.4,
+            WindowSpec(0.4, 8, 12),
             dataset="toy",
-            grid={"kind": "metric", "n_lon": 9, "n_lat": 9, "cell_size": 1.0},
+            grid=GridSpec.metric(9, 9, 1.0),
         )
         config = {"embed_dim": 8, "hidden_dim": 16, "dyn_dim": 8, "decoder_dim": 16}
         save(build_model("v-lstm", config, context), folder)

@@ -7,6 +7,9 @@ import math
 import numpy as np
 import torch
 
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry
+from cftraj.data.windows import WindowSpec
 from cftraj.losses.nce import info_nce
 from cftraj.models import build_model
 from cftraj.models.components import RowFrame, nce_locations
@@ -64,8 +67,8 @@ def test_negatives_sit_around_the_neighbours_futures() -> None:
 
 
 def test_the_student_adds_the_weighted_nce_loss() -> None:
-    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.3})
+    grid = GridSpec.metric(5, 3, 2.0)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid, collision=CollisionGeometry("circle", 0.3))
     torch.manual_seed(0)
     model = build_model("cs-lstm", {"hidden_dim": 16, "nce_weight": 0.5}, ctx)
     batch = random_batch(5, [4, 3])

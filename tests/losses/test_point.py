@@ -7,6 +7,8 @@ import pytest
 import torch
 
 from cftraj.config import ConfigError
+from cftraj.data.grid import GridSpec
+from cftraj.data.windows import WindowSpec
 from cftraj.losses import (
     kl_diag_gaussians,
     masked_mean_distance,
@@ -53,7 +55,7 @@ def test_mean_distance_gradient_is_finite_at_zero_distance_and_outside_the_mask(
     assert torch.equal(grad, torch.zeros_like(grad))
 
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0))
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,9 @@ from torch import Tensor, nn
 
 from cftraj.config import ConfigError
 from cftraj.data.batch import collate_windows
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.errors import CftrajError
 from cftraj.models import base, build_model, load_model, load_predictor
 from cftraj.models.cf_lstm import CFLSTM
@@ -70,7 +72,7 @@ if "fake-teacher" not in base.REGISTRY:
 
 @pytest.fixture
 def teacher_dir(tmp_path: Path) -> Path:
-    ctx = ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy")
+    ctx = ModelContext(WindowSpec(0.4, 8, 12), dataset="toy")
     save_model(FakeTeacher(FakeTeacherConfig(), ctx), tmp_path / "teacher")
     return tmp_path / "teacher"
 
@@ -186,7 +188,7 @@ def test_latent_dim_mismatch_is_clear(
 
 
 def test_alternate_combines_losses_in_turn(toy_dataset: DatasetInfo, tmp_path: Path) -> None:
-    ctx = ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy", grid=toy_dataset.grid)
+    ctx = ModelContext(WindowSpec(0.4, 8, 12), dataset="toy", grid=toy_dataset.grid)
     model = build_model("cf-lstm", {"latent_dim": D, "combine": "alternate"}, ctx)
     model.attach_teacher(FakeTeacher(FakeTeacherConfig(), ctx))  # type: ignore[attr-defined]
     model.train()
@@ -201,9 +203,7 @@ def test_alternate_combines_losses_in_turn(toy_dataset: DatasetInfo, tmp_path: P
 def test_the_decoder_reads_the_pattern_where_asked(mode: str) -> None:
     from tests.models.components._batches import random_batch
 
-    ctx = ModelContext(
-        n_hist=4, n_fut=3, dt=0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    )
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0))
     batch = random_batch(0, [3, 2], n_hist=4)
     for cpm_to_decoder, moves in ((mode, True), ("none", False)):
         torch.manual_seed(0)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import pytest
 import torch
 
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry
+from cftraj.data.windows import WindowSpec
 from cftraj.losses.collision import soft_overlap_penalty
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext
 from tests.models.components._batches import random_batch
 
-GRID = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-DISCS = ModelContext(4, 3, 0.4, grid=GRID, collision={"kind": "circle", "radius": 4.0})
+GRID = GridSpec.metric(5, 3, 2.0)
+DISCS = ModelContext(WindowSpec(0.4, 4, 3), grid=GRID, collision=CollisionGeometry("circle", 4.0))
 
 
 @pytest.mark.parametrize("name", ["v-lstm", "cs-lstm", "cf-lstm", "vae"])
@@ -46,7 +49,7 @@ def test_collision_terms_add_the_weighted_penalties(name: str) -> None:
 
 def test_collision_terms_need_the_datasets_geometry() -> None:
     model = build_model(
-        "v-lstm", {"hidden_dim": 16, "collision_weight": 1.0}, ModelContext(4, 3, 0.4)
+        "v-lstm", {"hidden_dim": 16, "collision_weight": 1.0}, ModelContext(WindowSpec(0.4, 4, 3))
     )
     batch = random_batch(0, [3])
     with pytest.raises(ValueError, match="collision geometry"):

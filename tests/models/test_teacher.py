@@ -13,6 +13,7 @@ import torch
 from cftraj.config import ConfigError
 from cftraj.data.batch import SceneBatch, collate_windows
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.graph import closest_approach_adjacency, normalize_adjacency
 from cftraj.losses.gmm import mixture_nll
 from cftraj.models import build_model, load_model
@@ -42,7 +43,7 @@ from tests.models.components._batches import batch_from_rows
 
 #: Small enough for fast tests, large enough to learn something on the toy set.
 SMALL = {"latent_dim": 8, "hidden_dim": 16, "gru_dim": 16, "max_agents": 6, "n_components": 3}
-CTX = ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy")
+CTX = ModelContext(WindowSpec(0.4, 8, 12), dataset="toy")
 
 
 def teacher(**overrides: object) -> Teacher:
@@ -427,7 +428,7 @@ def test_mixture_of_a_row_subset_equals_those_rows_of_all() -> None:
 
     batch = random_batch(5, [4, 2, 3])
     torch.manual_seed(0)
-    teacher = build_model("teacher", {}, ModelContext(4, 3, 0.4)).eval()
+    teacher = build_model("teacher", {}, ModelContext(WindowSpec(0.4, 4, 3))).eval()
     rows = torch.tensor([0, 4, 6])
     with torch.no_grad():
         full, part = teacher.mixture(batch), teacher.mixture(batch, focal=rows)

@@ -12,6 +12,7 @@ import torch
 from cftraj.commands import plot
 from cftraj.data.batch import collate_windows
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.errors import CftrajError
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext, save_model
@@ -29,7 +30,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
 @pytest.fixture
 def teacher_dir(tmp_path: Path, toy_dataset: DatasetInfo) -> Path:
     torch.manual_seed(0)
-    model = build_model("teacher", SMALL, ModelContext(n_hist=8, n_fut=12, dt=0.4, dataset="toy"))
+    model = build_model("teacher", SMALL, ModelContext(WindowSpec(0.4, 8, 12), dataset="toy"))
     batch = collate_windows(toy_dataset.load(tmp_path, "main", "train"), list(range(16)))
     model.train()
     model.loss(batch, model(batch))  # seeds the global mixture

@@ -5,11 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
+from cftraj.data.grid import GridSpec
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext
 from tests.models.components._batches import random_batch
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 7, "n_lat": 5, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(7, 5, 2.0))
 
 
 @pytest.mark.parametrize("name", ["v-lstm", "s-lstm", "cs-lstm", "cf-lstm"])

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise CftrajError(f"model {predictor.name!r} has no time step to read tracks at")
     scene = load_tracks(args.input, dt=args.dt, frame_step=args.frame_step)
     c = predictor.context
-    ids, pred = predict_scene(predictor, scene, c.n_hist, c.n_fut, c.dt)
+    ids, pred = predict_scene(predictor, scene, c.window)
     write_predictions(prediction_table(ids, pred, c.dt), args.out)
     print(f"predicted {len(ids)} agents x {c.n_fut} steps ({c.n_fut * c.dt:.1f} s) -> {args.out}")
     return 0

@@ -172,7 +172,8 @@ def identity_collate(batch: SceneBatch) -> SceneBatch:
     return batch
 
 
-def scene_batch(scene: Scene, n_hist: int, n_fut: int, dt: float) -> SceneBatch:
-    """The :class:`SceneBatch` to predict every agent at the scene's last frame."""
-    ws = last_frame_windows(scene, WindowSpec(dt=dt, n_hist=n_hist, n_fut=n_fut))
+def scene_batch(scene: Scene, spec: WindowSpec) -> SceneBatch:
+    """The :class:`SceneBatch` to predict every agent at the scene's last frame, with
+    ``spec``'s time step, history and future points."""
+    ws = last_frame_windows(scene, spec)
     return collate_windows(ws, [0])

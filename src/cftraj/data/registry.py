@@ -8,10 +8,11 @@ oriented boxes for vehicles).  Adding a dataset means one module and one entry h
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from cftraj.data.grid import GridSpec
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
 
@@ -39,8 +40,7 @@ class DatasetInfo:
         horizons: seconds after the last observation at which RMSE is reported.
         collision: the collision geometry.
         load: ``(data_dir, split, part) -> WindowSet`` with part in train/val/test.
-        grid: keyword arguments of the neighbour grid models pool over
-            (:class:`cftraj.models.components.grid.GridSpec`).
+        grid: the neighbour grid models pool over (None: the model's own default).
         train_split: if set, one model trained on this split serves every evaluation
             split (e.g. all synthetic scenarios); otherwise each split trains its own
             (ETH/UCY leave-one-out).
@@ -62,7 +62,7 @@ class DatasetInfo:
     horizons: tuple[float, ...]
     collision: CollisionGeometry
     load: Callable[[Path, str, str], WindowSet]
-    grid: dict = field(default_factory=dict)
+    grid: GridSpec | None = None
     train_split: str | None = None
     pos_scale: float = 1.0
     pooled_split: str | None = None
@@ -116,7 +116,7 @@ def _drone_splits(dataset: str) -> Callable[[Path], tuple[str, ...]]:
     return splits
 
 
-def _drone_info(dataset: str, recordings: int, first: int, grid: dict) -> DatasetInfo:
+def _drone_info(dataset: str, recordings: int, first: int, grid: GridSpec) -> DatasetInfo:
     """highD, inD, rounD: one split per recording (``01``...) and ``all-recordings``,
     the test part of every recording together; one model trained on all recordings
     serves every split."""
@@ -137,7 +137,7 @@ def _drone_info(dataset: str, recordings: int, first: int, grid: dict) -> Datase
 
 
 #: Vehicles, cyclists and pedestrians crossing: 13 x 7 cells of 4 m (52 m x 28 m).
-_CROSSING_GRID = {"kind": "metric", "n_lon": 13, "n_lat": 7, "cell_size": 4.0}
+_CROSSING_GRID = GridSpec.metric(13, 7, 4.0)
 
 DATASETS: dict[str, DatasetInfo] = {
     "synthetic": DatasetInfo(
@@ -148,7 +148,7 @@ DATASETS: dict[str, DatasetInfo] = {
         collision=CollisionGeometry("box"),
         load=_synthetic_load,
         # Vehicles, also crossing at junctions: 13 x 7 cells of 4 m (52 m x 28 m).
-        grid={"kind": "metric", "n_lon": 13, "n_lat": 7, "cell_size": 4.0},
+        grid=GridSpec.metric(13, 7, 4.0),
         # One model learns all four scenarios and is evaluated on each.
         train_split="all",
         pos_scale=10.0,
@@ -162,7 +162,7 @@ DATASETS: dict[str, DatasetInfo] = {
         collision=CollisionGeometry("circle", 0.1),
         load=_ethucy_load,
         # Pedestrians: a 9 x 9 grid of 0.8 m cells (7.2 m square) around each agent.
-        grid={"kind": "metric", "n_lon": 9, "n_lat": 9, "cell_size": 0.8},
+        grid=GridSpec.metric(9, 9, 0.8),
     ),
     "ngsim": DatasetInfo(
         name="ngsim",
@@ -172,12 +172,12 @@ DATASETS: dict[str, DatasetInfo] = {
         collision=CollisionGeometry("box"),
         load=_ngsim_load,
         # The CS-LSTM 13 x 3 lane grid; cells come from the prepared windows.
-        grid={"kind": "lane"},
+        grid=GridSpec.lane(),
         pos_scale=10.0,
         pooled_split="all-locations",
     ),
     # The CS-LSTM 13 x 3 lane grid of each driving direction; 60 recordings 01..60.
-    "highd": _drone_info("highd", 60, 1, {"kind": "lane"}),
+    "highd": _drone_info("highd", 60, 1, GridSpec.lane()),
     # No lanes: the metric grid; recordings 00..32 and 00..23.
     "ind": _drone_info("ind", 33, 0, _CROSSING_GRID),
     "round": _drone_info("round", 24, 0, _CROSSING_GRID),

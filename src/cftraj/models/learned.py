@@ -11,7 +11,7 @@ all.  Weights are saved as safetensors with a JSON sidecar, so loading never unp
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
@@ -22,7 +22,10 @@ from torch import Tensor, nn
 
 from cftraj.config import to_dict
 from cftraj.data.batch import SceneBatch
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.scene import Scene
+from cftraj.data.windows import WindowSet, WindowSpec
 from cftraj.io import atomic_path
 from cftraj.losses.point import variety_loss
 from cftraj.models.base import Prediction, Predictor, check_prediction
@@ -36,26 +39,57 @@ class ModelContext:
     """What a model must know about its data; saved with the weights.
 
     Attributes:
-        n_hist: observed points (the current one included).
-        n_fut: predicted points.
-        dt: seconds per step.
+        window: the training windows' geometry (time step, history and future points).
         dataset: dataset registry name.
-        grid: keyword arguments of :class:`cftraj.models.components.grid.GridSpec`.
+        grid: the dataset's neighbour grid (None: the model's own default).
         pos_scale: metres per network unit for this data (the dataset's
             ``pos_scale``; 1.0 in models saved before it existed, which is what they
             were trained with).
-        collision: the dataset's collision geometry (``kind`` ``circle`` with its
-            ``radius``, or ``box``), for losses that use the metric's geometry; empty
-            in models saved before it existed.
+        collision: the dataset's collision geometry, for losses and selections that use
+            the metric's geometry (None in models saved before it existed).
     """
 
-    n_hist: int
-    n_fut: int
-    dt: float
+    window: WindowSpec
     dataset: str = ""
-    grid: dict[str, Any] = field(default_factory=dict)
+    grid: GridSpec | None = None
     pos_scale: float = 1.0
-    collision: dict[str, Any] = field(default_factory=dict)
+    collision: CollisionGeometry | None = None
+
+    @property
+    def n_hist(self) -> int:
+        """Observed points (the current one included)."""
+        return self.window.n_hist
+
+    @property
+    def n_fut(self) -> int:
+        """Predicted points."""
+        return self.window.n_fut
+
+    @property
+    def dt(self) -> float:
+        """Seconds per step."""
+        return self.window.dt
+
+    @classmethod
+    def of(cls, info: DatasetInfo, windows: WindowSet) -> ModelContext:
+        """The context of a model trained on ``windows`` of dataset ``info``."""
+        return cls(windows.spec, info.name, info.grid, info.pos_scale, info.collision)
+
+
+def context_fields(saved: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``model.json`` context in today's fields.  Files written before the context
+    carried its objects hold ``n_hist``, ``n_fut`` and ``dt`` at the top and an empty
+    mapping for a grid or geometry they did not have; they map to a ``window`` and to
+    None.  Anything else is passed on for the config schema to check."""
+    if not isinstance(saved, Mapping) or "window" in saved:
+        return saved  # type: ignore[return-value]
+    out = {k: v for k, v in saved.items() if k not in ("n_hist", "n_fut", "dt")}
+    window = {k: saved[k] for k in ("dt", "n_hist", "n_fut") if k in saved}
+    out["window"] = window
+    for key in ("grid", "collision"):
+        if key in out and out[key] == {}:
+            out[key] = None
+    return out
 
 
 @dataclass
@@ -126,8 +160,7 @@ class LearnedPredictor(LearnedModel, Predictor):
         if isinstance(batch, Scene):
             from cftraj.data.batch import scene_batch
 
-            c = self.context
-            batch = scene_batch(batch, c.n_hist, c.n_fut, c.dt)
+            batch = scene_batch(batch, self.context.window)
         batch.check_finite()
         was_training = self.training
         self.eval()

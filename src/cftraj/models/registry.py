@@ -39,6 +39,7 @@ from cftraj.models.learned import (
     LearnedModel,
     LearnedPredictor,
     ModelContext,
+    context_fields,
 )
 from cftraj.models.pretrained import verify_pretrained
 
@@ -145,23 +146,29 @@ def _brief(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _check_context(context: ModelContext, where: str) -> ModelContext:
-    """The checks a context saved by training always passes."""
-    for name in ("n_hist", "n_fut"):
-        value = getattr(context, name)
-        if not 1 <= value <= MAX_CONTEXT_STEPS:
+def _read_context(saved: Any, where: str) -> ModelContext:
+    """A saved context (either format, :func:`~cftraj.models.learned.context_fields`),
+    checked for what a context saved by training always passes."""
+    fields = context_fields(saved)
+    window = fields.get("window") if isinstance(fields, dict) else None
+    # The window's bounds first, so that a bad value is named rather than refused by
+    # WindowSpec as a whole.
+    for name in ("n_hist", "n_fut", "dt") if isinstance(window, dict) else ():
+        value = window.get(name)
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            continue  # the schema names a value of the wrong type
+        if name == "dt" and not MIN_DT <= value <= MAX_DT:
             raise CftrajError(
-                f"{where}.{name}: must be 1 to {MAX_CONTEXT_STEPS} steps, got {value}"
+                f"{where}.window.dt: must be a positive number of seconds from {MIN_DT:g} to "
+                f"{MAX_DT:g}, got {value}"
             )
-    if not MIN_DT <= context.dt <= MAX_DT:
-        raise CftrajError(
-            f"{where}.dt: must be a positive number of seconds from {MIN_DT:g} to {MAX_DT:g}, "
-            f"got {context.dt}"
-        )
+        if name != "dt" and not 1 <= value <= MAX_CONTEXT_STEPS:
+            raise CftrajError(
+                f"{where}.window.{name}: must be 1 to {MAX_CONTEXT_STEPS} steps, got {value}"
+            )
+    context = from_dict(ModelContext, fields, where=where)
     if not (math.isfinite(context.pos_scale) and context.pos_scale > 0):
         raise CftrajError(f"{where}.pos_scale: must be a positive number, got {context.pos_scale}")
-    if not isinstance(context.grid, dict):
-        raise CftrajError(f"{where}.grid: expected a mapping, got {context.grid!r}")
     return context
 
 
@@ -202,10 +209,7 @@ def read_model_meta(meta_path: Path) -> tuple[str, dict[str, Any], ModelContext]
         raise CftrajError(
             f"{meta_path} config: expected a mapping of settings, got {_brief(config)}"
         )
-    context = _check_context(
-        from_dict(ModelContext, meta["context"], where=f"{meta_path} context"),
-        f"{meta_path} context",
-    )
+    context = _read_context(meta["context"], f"{meta_path} context")
     # The config is checked the way training checks it (unknown keys, types, ranges),
     # and for what a saved config never holds: a number that is not finite, a scale
     # that is not positive (the networks divide by it).

@@ -19,6 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from cftraj.data.batch import SceneBatch
+from cftraj.data.registry import CollisionGeometry
 from cftraj.losses.collision import soft_overlap_penalty
 from cftraj.losses.nce import info_nce
 from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error, window_weights
@@ -63,7 +64,7 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
         dyn_dim: embedding of a row's own encoding before the decoder.
         decoder_dim: decoder LSTM hidden size (128).
         pooling: ``social-conv`` (CS-LSTM), ``social`` (S-LSTM) or ``none`` (V-LSTM).
-        grid: overrides the dataset's neighbour grid (GridSpec keyword arguments).
+        grid: overrides the dataset's neighbour grid.
         residual, frame, pos_scale: see :class:`~cftraj.models.components.FrameConfig`.
         augment_rotation, augment_mirror, augment_speed: see
             :class:`~cftraj.models.components.AugmentConfig`.
@@ -162,7 +163,7 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
     dyn_dim: int = 32
     decoder_dim: int = 128
     pooling: Literal["social-conv", "social", "none"] = "social-conv"
-    grid: dict[str, Any] | None = None
+    grid: GridSpec | None = None
     residual_growth: Literal["constant", "linear", "quadratic"] = "constant"
     train_rows: Literal["all", "focal", "ego"] = "all"
     precision: Literal["fp32", "bf16"] = "fp32"
@@ -233,8 +234,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
 
     def __init__(self, config: SocialLSTMConfig, context: ModelContext) -> None:
         super().__init__(config, context)
-        grid_kwargs = config.grid if config.grid is not None else context.grid
-        self.grid = GridSpec(**grid_kwargs) if grid_kwargs else GridSpec.metric(13, 3, 4.6)
+        self.grid = config.grid or context.grid or GridSpec.metric(13, 3, 4.6)
         self.encoder = HistoryEncoder(3, config.embed_dim, config.hidden_dim)
         self.pool = occupied_variant(
             build_pooling(config.pooling, config.hidden_dim, self.grid, **self.pool_options())
@@ -376,7 +376,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         choice per window (0: the mean)."""
         assert out.mean is not None and out.gaussian is not None
         cfg = self.config
-        if not self.context.collision:
+        if self.context.collision is None:
             raise ValueError("joint selection needs the dataset's collision geometry")
         if out.samples is not None:
             drawn, score = out.samples, None
@@ -451,8 +451,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         steps = steps[1:].round().long().unique()
         radius = cfg.nce_radius
         if radius is None:
-            geom = self.context.collision
-            radius = 2 * float(geom.get("radius", 0.1)) if geom.get("kind") != "box" else 2.0
+            geom = self.context.collision or CollisionGeometry()
+            radius = 2 * geom.radius if geom.kind != "box" else 2.0
         frame = self.row_frame(batch).select(rows)
         pos, pos_ok, neg, neg_ok = nce_locations(batch, frame, rows, steps, radius)
         when = (steps + 1).to(context.dtype) / n_fut
@@ -478,7 +478,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         if cfg.collision_weight == 0 and cfg.collision_gt_weight == 0:
             return 0.0
         geom = self.context.collision
-        if not geom:
+        if geom is None:
             raise ValueError(
                 "collision losses need the dataset's collision geometry "
                 "(ModelContext.collision); this model's context has none"
@@ -490,12 +490,12 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         pred = batch.padded(out.mean)
         pred_ok = batch.padded(rows, False)[..., None].expand(-1, -1, n_fut)
         kw: dict[str, Any] = {
-            "kind": geom["kind"],
+            "kind": geom.kind,
             "margin": cfg.collision_margin,
             "temperature": cfg.collision_temperature,
         }
-        if geom["kind"] == "circle":
-            kw["radius"] = float(geom.get("radius", 0.1))
+        if geom.kind == "circle":
+            kw["radius"] = geom.radius
         else:
             kw["length"] = batch.padded(batch.extent[:, 0])
             kw["width"] = batch.padded(batch.extent[:, 1])

@@ -1,4 +1,4 @@
-"""What the trainers share: a model's data context and loading a checkpoint safely."""
+"""What the trainers share: loading a checkpoint safely."""
 
 from __future__ import annotations
 
@@ -7,29 +7,9 @@ from typing import Any
 
 import torch
 
-from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
-from cftraj.models.learned import ModelContext
 
-__all__ = ["context_for", "safe_load_checkpoint"]
-
-
-def context_for(
-    info_name: str,
-    ws: WindowSet,
-    grid: dict[str, Any],
-    pos_scale: float = 1.0,
-    collision: dict[str, Any] | None = None,
-) -> ModelContext:
-    return ModelContext(
-        n_hist=ws.spec.n_hist,
-        n_fut=ws.spec.n_fut,
-        dt=ws.spec.dt,
-        dataset=info_name,
-        grid=dict(grid),
-        pos_scale=pos_scale,
-        collision=dict(collision or {}),
-    )
+__all__ = ["safe_load_checkpoint"]
 
 
 def safe_load_checkpoint(path: Path) -> dict[str, Any]:

@@ -25,7 +25,6 @@ schedules, EMA) are ignored here; the optimisers' settings are the model's.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import tempfile
 import time
@@ -43,10 +42,10 @@ from cftraj.errors import CftrajError
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import build_model
 from cftraj.models.baselines.gail import GAILPredictor, require_rl
-from cftraj.models.learned import WEIGHTS_FILE, save_model
+from cftraj.models.learned import WEIGHTS_FILE, ModelContext, save_model
 from cftraj.progress import progress_bar
 from cftraj.provenance import fingerprint, versions
-from cftraj.train.common import context_for, safe_load_checkpoint
+from cftraj.train.common import safe_load_checkpoint
 
 __all__ = ["GAILSession", "train_gail", "validation_ade"]
 
@@ -266,9 +265,7 @@ def train_gail(
     val_ws = info.load(data_dir, split, "val")
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
         raise CftrajError(f"{info.name}/{split}: no training or validation windows in {data_dir}")
-    context = context_for(
-        info.name, train_ws, info.grid, info.pos_scale, dataclasses.asdict(info.collision)
-    )
+    context = ModelContext.of(info, train_ws)
     model = build_model(model_name, run_cfg["model_config"], context)
     assert isinstance(model, GAILPredictor)
     out.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,6 @@ Running the same command again on an unfinished folder resumes from ``last.ckpt`
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import math
@@ -43,9 +42,9 @@ from cftraj.io import (
     write_json_atomic,
 )
 from cftraj.models import build_model, load_model, model_class
-from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, save_model
+from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, ModelContext, save_model
 from cftraj.provenance import fingerprint, versions
-from cftraj.train.common import context_for, safe_load_checkpoint
+from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.schedule import ScheduleKind
 
 #: Lightning warnings that say nothing actionable about our setup.
@@ -344,9 +343,7 @@ def _train(
     train_ws, val_ws = dm.windows("train"), dm.windows("val")
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
         raise CftrajError(f"{dataset}/{split}: no training or validation windows in {data_dir}")
-    context = context_for(
-        dataset, train_ws, info.grid, info.pos_scale, dataclasses.asdict(info.collision)
-    )
+    context = ModelContext.of(info, train_ws)
     model = build_model(model_name, cfg["model"], context)
     _attach_teacher(model, teacher)
 

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from cftraj.config import ConfigError
+from cftraj.data.windows import WindowSpec
 from cftraj.metrics.nll import bivariate_gaussian_nll
 from cftraj.models import build_model
 from cftraj.models.components.augment import (
@@ -153,7 +154,7 @@ def test_models_train_on_mirrored_windows(name: str) -> None:
         batch.fut.shape, generator=torch.Generator().manual_seed(5)
     )
     batch = replace(batch, fut=fut)
-    context = ModelContext(batch.hist.shape[1], batch.fut.shape[1], 0.4, "toy")
+    context = ModelContext(WindowSpec(0.4, batch.hist.shape[1], batch.fut.shape[1]), "toy")
     torch.manual_seed(0)
     model = build_model(name, {"augment_mirror": True}, context)
     model.train()
@@ -254,7 +255,7 @@ def test_models_predict_speed_scaled_windows_while_training(name: str) -> None:
     """In training the output is the prediction on the scaled window, mapped back; in
     evaluation the window is not scaled."""
     batch = random_batch(9, [3, 2])
-    context = ModelContext(batch.hist.shape[1], batch.fut.shape[1], 0.4, "toy")
+    context = ModelContext(WindowSpec(0.4, batch.hist.shape[1], batch.fut.shape[1]), "toy")
     torch.manual_seed(0)
     model = build_model(name, {"augment_speed": 1.5}, context)
     factors = torch.full((2,), 1 / 1.5)  # torch.rand -> 0 gives the smallest factor
@@ -276,6 +277,6 @@ def test_models_predict_speed_scaled_windows_while_training(name: str) -> None:
 
 
 def test_speed_factor_below_one_is_refused() -> None:
-    context = ModelContext(8, 12, 0.4, "toy")
+    context = ModelContext(WindowSpec(0.4, 8, 12), "toy")
     with pytest.raises(ConfigError, match="augment_speed must be >= 1"):
         build_model("cs-lstm", {"augment_speed": 0.9}, context)

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.errors import CftrajError
 from cftraj.models import build_model
 from cftraj.models.baselines.cs_lstm import CSLSTM, maneuvers_from_trajectory
@@ -23,7 +24,7 @@ from tests._logs import val_losses
 from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import batch_from_rows, random_batch
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0))
 
 
 def _moving(futures: list[list[list[float]]]) -> torch.Tensor:

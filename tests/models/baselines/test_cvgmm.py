@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.baselines.cvgmm import CVGMM, condition_mixture, vim_reweight
 from cftraj.models.learned import ModelContext
@@ -20,7 +22,7 @@ from tests.models.baselines._helpers import (
 )
 from tests.models.components._batches import batch_from_rows, random_batch
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 5, 2.0))
 
 
 def test_condition_mixture_against_the_textbook_formulas() -> None:

@@ -17,13 +17,14 @@ pytest.importorskip("sb3_contrib")
 
 from cftraj.cli import main  # noqa: E402
 from cftraj.data.batch import collate_windows  # noqa: E402
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model, load_model  # noqa: E402
 from cftraj.models.learned import ModelContext, save_model  # noqa: E402
 from cftraj.train.gail import GAILSession  # noqa: E402
 from tests.env._scenes import lane_windows  # noqa: E402
 from tests.models.baselines.test_train_from_cli import ngsim_dir, synthetic_dir  # noqa: E402, F401
 
-CONTEXT = ModelContext(n_hist=6, n_fut=10, dt=0.2)
+CONTEXT = ModelContext(WindowSpec(0.2, 6, 10))
 #: Small networks and batches: these check behaviour, not driving skill.
 SMALL = {
     "n_scenes": 8,

@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.baselines.matf import MATFGAN, window_placement
 from cftraj.models.components import GridSpec
@@ -20,9 +21,7 @@ from tests.models.baselines._helpers import (
 )
 from tests.models.components._batches import batch_from_rows, random_batch, two_point_history
 
-CTX = ModelContext(
-    n_hist=2, n_fut=3, dt=0.4, grid={"kind": "metric", "n_lon": 4, "n_lat": 4, "cell_size": 2.0}
-)
+CTX = ModelContext(WindowSpec(0.4, 2, 3), grid=GridSpec.metric(4, 4, 2.0))
 
 
 def three_agents(far: float = 100.0) -> torch.Tensor:

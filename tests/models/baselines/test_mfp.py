@@ -7,7 +7,9 @@ from pathlib import Path
 
 import torch
 
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.metrics.nll import bivariate_gaussian_nll
 from cftraj.models import build_model
 from cftraj.models.baselines.mfp import MFP, ModeGRU, mfp_em_terms, mode_weighted_ade
@@ -21,7 +23,7 @@ from tests.models.baselines._helpers import (
 )
 from tests.models.components._batches import random_batch
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 5, 2.0))
 
 
 def test_mode_gru_equals_separate_gru_cells() -> None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from cftraj.data.grid import GridSpec
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.components import cv_offsets, rotate_points
 from cftraj.models.learned import ModelContext
@@ -19,7 +21,7 @@ _SIZE = {
     "cs-lstm": _SMALL,
 }
 _SIZE |= {"vae": _SMALL, "cf-lstm": _SMALL}
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 5, 2.0))
 
 
 @pytest.mark.parametrize("name", ["s-lstm", "cs-lstm", "vae", "s-gan"])

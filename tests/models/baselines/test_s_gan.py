@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from cftraj.data.registry import DatasetInfo
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry, DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.evaluate import evaluate_windows
 from cftraj.losses import variety_loss
 from cftraj.models import build_model
@@ -20,9 +22,7 @@ from tests._logs import val_losses
 from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
-CTX = ModelContext(
-    n_hist=4, n_fut=3, dt=0.4, grid={"kind": "metric", "n_lon": 4, "n_lat": 4, "cell_size": 2.0}
-)
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(4, 4, 2.0))
 
 
 def test_window_pairs_are_all_ordered_pairs_within_windows() -> None:
@@ -179,7 +179,7 @@ def test_joint_select_keeps_the_least_colliding_joint_sample() -> None:
     from cftraj.models.components import joint_collisions
 
     ctx = ModelContext(
-        n_hist=4, n_fut=3, dt=0.4, grid=CTX.grid, collision={"kind": "circle", "radius": 2.0}
+        WindowSpec(0.4, 4, 3), grid=CTX.grid, collision=CollisionGeometry("circle", 2.0)
     )
     torch.manual_seed(0)
     plain = build_model("s-gan", {"eval_samples": 6, "pool_hidden_dim": 32}, ctx)

@@ -8,7 +8,9 @@ import pytest
 import torch
 
 from cftraj.config import ConfigError
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.components import SocialPooling
 from cftraj.models.learned import ModelContext
@@ -16,19 +18,23 @@ from tests._logs import val_losses
 from tests.models.baselines._helpers import assert_round_trip, short_run, toy_batch
 from tests.models.components._batches import random_batch
 
-GRID = {"kind": "metric", "n_lon": 4, "n_lat": 4, "cell_size": 2.0}
+GRID = GridSpec.metric(4, 4, 2.0)
 
 
 def test_uses_social_pooling_only() -> None:
-    model = build_model("s-lstm", {}, ModelContext(4, 3, 0.4, grid=GRID))
+    model = build_model("s-lstm", {}, ModelContext(WindowSpec(0.4, 4, 3), grid=GRID))
     assert isinstance(model.pool, SocialPooling)
     with pytest.raises(ConfigError, match="pooling"):
-        build_model("s-lstm", {"pooling": "social-conv"}, ModelContext(4, 3, 0.4, grid=GRID))
+        build_model(
+            "s-lstm", {"pooling": "social-conv"}, ModelContext(WindowSpec(0.4, 4, 3), grid=GRID)
+        )
 
 
 def test_rotation_augmentation_only_in_training() -> None:
     torch.manual_seed(0)
-    model = build_model("s-lstm", {"augment_rotation": True}, ModelContext(4, 3, 0.4, grid=GRID))
+    model = build_model(
+        "s-lstm", {"augment_rotation": True}, ModelContext(WindowSpec(0.4, 4, 3), grid=GRID)
+    )
     batch = random_batch(0, [3, 2])
     model.eval()
     a, b = model(batch).mean, model(batch).mean
@@ -45,7 +51,7 @@ def test_trains_on_toy_and_round_trips(toy_dataset: DatasetInfo, tmp_path: Path)
 
 
 def test_pool_options_reach_the_pooling() -> None:
-    ctx = ModelContext(4, 3, 0.4, grid=GRID)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=GRID)
     options = {"pool_cell_dim": 8, "pool_dropout": 0.25, "pool_detach": True, "pool_norm": True}
     model = build_model("s-lstm", options, ctx)
     assert model.pool.cell_proj is not None and model.pool.cell_proj.out_features == 8

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import torch
 
+from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
+from cftraj.data.windows import WindowSpec
 from cftraj.losses.point import masked_mean_sq_error
 from cftraj.models import build_model
 from cftraj.models.baselines.vae import VAE
@@ -22,7 +24,7 @@ from tests.models.baselines._helpers import (
 )
 from tests.models.components._batches import random_batch
 
-CTX = ModelContext(4, 3, 0.4, grid={"kind": "metric", "n_lon": 5, "n_lat": 5, "cell_size": 2.0})
+CTX = ModelContext(WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 5, 2.0))
 
 
 def test_eval_outputs_and_never_reads_the_future() -> None:

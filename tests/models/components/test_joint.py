@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry
+from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.components import (
     choose_joint,
@@ -16,7 +19,7 @@ from cftraj.models.components import (
 from cftraj.models.learned import ModelContext
 from tests.models.components._batches import batch_from_rows, random_batch
 
-DISCS = {"kind": "circle", "radius": 0.5}
+DISCS = CollisionGeometry("circle", 0.5)
 
 
 def test_coherent_samples_have_the_gaussians_spread() -> None:
@@ -52,7 +55,7 @@ def test_joint_collisions_count_the_colliding_agents() -> None:
     batch, candidates = _crossing_window()
     assert joint_collisions(batch, candidates, DISCS).tolist() == [[2, 0]]
     batch.extent[:] = torch.tensor([4.0, 2.0])
-    assert joint_collisions(batch, candidates, {"kind": "box"}).tolist() == [[2, 0]]
+    assert joint_collisions(batch, candidates, CollisionGeometry("box")).tolist() == [[2, 0]]
 
 
 def test_the_collision_free_joint_sample_is_chosen() -> None:
@@ -66,8 +69,8 @@ def test_the_collision_free_joint_sample_is_chosen() -> None:
 
 
 def test_a_model_keeps_its_mean_where_it_does_not_collide() -> None:
-    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.1})
+    grid = GridSpec.metric(5, 3, 2.0)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid, collision=CollisionGeometry("circle", 0.1))
     torch.manual_seed(0)
     plain = build_model("v-lstm", {"hidden_dim": 16}, ctx)
     joint = build_model("v-lstm", {"hidden_dim": 16, "joint_samples": 8, "eval_samples": 5}, ctx)
@@ -108,8 +111,8 @@ def test_grouped_samples_share_draws_and_keep_each_rows_distribution() -> None:
 
 
 def test_a_models_eval_coupling_and_spread_shape_its_samples() -> None:
-    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    ctx = ModelContext(4, 3, 0.4, grid=grid)
+    grid = GridSpec.metric(5, 3, 2.0)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid)
     torch.manual_seed(0)
     cfg = {"hidden_dim": 16, "eval_samples": 6}
     agent = build_model("v-lstm", cfg, ctx).eval()
@@ -257,8 +260,8 @@ def test_polar_samples_with_shared_spreads_turn_a_window_alike() -> None:
 
 
 def test_a_models_eval_shape_and_mean_choose_its_samples() -> None:
-    grid = {"kind": "metric", "n_lon": 5, "n_lat": 3, "cell_size": 2.0}
-    ctx = ModelContext(4, 3, 0.4, grid=grid, collision={"kind": "circle", "radius": 0.3})
+    grid = GridSpec.metric(5, 3, 2.0)
+    ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid, collision=CollisionGeometry("circle", 0.3))
     torch.manual_seed(0)
     cfg = {"hidden_dim": 16, "eval_samples": 6, "joint_samples": 16, "joint_collision_weight": 1e3}
     base = build_model("v-lstm", cfg, ctx).eval()

@@ -211,10 +211,11 @@ class MATFGAN(FramedModel, AdversarialPredictor):
 
     def tensor_spec(self) -> GridSpec:
         """The spatial tensor's grid: the lane grid on lane-grid data, else metric."""
-        if self.context.grid.get("kind") == "lane":
+        grid = self.context.grid
+        if grid is not None and grid.kind == "lane":
             return GridSpec.lane()
         c = self.config
-        cell = c.tensor_cell if c.tensor_cell is not None else self.context.grid.get("cell_size")
+        cell = c.tensor_cell if c.tensor_cell is not None else getattr(grid, "cell_size", None)
         if cell is None:
             raise ValueError("matf-gan needs tensor_cell (metres) where the dataset has no grid")
         return GridSpec.metric(c.tensor_lon, c.tensor_lat, float(cell))

@@ -242,7 +242,7 @@ class SGAN(FramedModel, AdversarialPredictor):
         """With ``joint_select``, the mean is the window's least-colliding joint sample."""
         if not self.config.joint_select or out.samples is None:
             return out
-        if not self.context.collision:
+        if self.context.collision is None:
             raise ValueError("joint selection needs the dataset's collision geometry")
         index = choose_joint(batch, out.samples, None, self.context.collision, 1.0)
         rows = torch.arange(batch.num_rows, device=index.device)

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
+from cftraj.data.registry import CollisionGeometry
 from cftraj.geometry import rotate, step_headings
 from cftraj.metrics.collisions import (
     first_collision_step,
@@ -182,14 +183,14 @@ def polar_samples(
     return last[:, None, None] + turned * scale[..., None, None], -0.5 * z.square().sum(-1)
 
 
-def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: dict) -> Tensor:
+def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: CollisionGeometry) -> Tensor:
     """``(N, K)`` bool: row ``i`` collides with another agent when every agent of its
     window follows its candidate ``k`` (the metric's pred-vs-pred check over the whole
     horizon, the dataset's discs or boxes).
 
     Args:
         candidates: ``(N, K, F, 2)`` metres, every row of the batch.
-        geometry: the dataset's collision geometry (``kind``, ``radius``).
+        geometry: the dataset's collision geometry.
     """
     n, k, f = candidates.shape[:3]
     b, a = batch.num_windows, batch.max_agents
@@ -197,19 +198,19 @@ def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: dict) -> 
     traj = traj.permute(0, 2, 1, 3, 4).reshape(b * k, a, f, 2)
     ok = batch.padded(torch.ones(n, dtype=torch.bool, device=candidates.device), False)
     ok = ok[:, None, :, None].expand(b, k, a, f).reshape(b * k, a, f)
-    if geometry.get("kind") == "box":
+    if geometry.kind == "box":
         length = batch.padded(batch.extent[:, 0])[:, None].expand(b, k, a).reshape(b * k, a)
         width = batch.padded(batch.extent[:, 1])[:, None].expand(b, k, a).reshape(b * k, a)
         h0 = batch.padded(headings_from_motion(batch.hist, batch.hist_valid)[:, -1])
         h0 = h0[:, None].expand(b, k, a).reshape(b * k, a)
         first = first_collision_step_boxes(traj, ok, length, width, heading0=h0)
     else:
-        first = first_collision_step(traj, ok, float(geometry.get("radius", 0.1)))
+        first = first_collision_step(traj, ok, geometry.radius)
     hits = (first < f).view(b, k, a).permute(0, 2, 1)  # (B, A, K)
     return hits[batch.window, batch.slot()]
 
 
-def joint_collisions(batch: SceneBatch, candidates: Tensor, geometry: dict) -> Tensor:
+def joint_collisions(batch: SceneBatch, candidates: Tensor, geometry: CollisionGeometry) -> Tensor:
     """``(B, K)`` how many agents of window ``b`` collide with another agent when every
     agent follows its candidate ``k`` (:func:`sample_collisions` counted per window)."""
     hits = sample_collisions(batch, candidates, geometry).to(torch.int64)
@@ -221,7 +222,7 @@ def choose_joint(
     batch: SceneBatch,
     candidates: Tensor,
     scores: Tensor | None,
-    geometry: dict,
+    geometry: CollisionGeometry,
     weight: float,
 ) -> Tensor:
     """``(B,)`` the candidate kept for each window: the largest summed score minus
