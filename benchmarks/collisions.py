@@ -40,6 +40,7 @@ from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import get_predictor, load_predictor
 from cftraj.results import with_averages
+from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
 JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
@@ -71,10 +72,7 @@ def load(variant: Variant, source: str) -> object:
         predictor = get_predictor(variant.model, pretrained=True)
     else:
         predictor = load_predictor(Path(source) / variant.model)
-    for key, value in variant.overrides.items():
-        if not hasattr(predictor.config, key):
-            raise SystemExit(f"{variant.model} has no option {key!r}")
-        setattr(predictor.config, key, value)
+    update(predictor, **variant.overrides)
     return predictor
 
 

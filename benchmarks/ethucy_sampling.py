@@ -37,7 +37,7 @@ from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits, set_sampling
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.results import average_results
-from cftraj.sampling_options import EVAL_MEANS, EVAL_SHAPES
+from cftraj.sampling import EVAL_MEANS, EVAL_SHAPES
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _ethucy_runs import trained_predictor  # noqa: E402

@@ -31,6 +31,7 @@ from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits, set_selection
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.results import average_results
+from cftraj.sampling import update
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _ethucy_runs import trained_predictor  # noqa: E402
@@ -45,10 +46,9 @@ def _evaluate(args: argparse.Namespace, setting: Setting | str, part: str) -> di
     for scene in info.splits:
         predictor = trained_predictor("cv" if setting == "cv" else args.model, scene, [args.runs])
         if setting != "cv":
-            cfg = predictor.config
-            cfg.eval_samples = 0
+            update(predictor, samples=0)
             if setting is None:
-                cfg.joint_samples = 0
+                update(predictor, joint_samples=0)
             else:
                 set_selection(predictor, *setting)
         entries += evaluate_splits(predictor, info, args.data_dir, [scene], part=part)

@@ -25,6 +25,7 @@ import torch
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import iter_batches
 from cftraj.models import load_predictor
+from cftraj.sampling import update
 
 BANDS = ((0.0, 0.1), (0.1, 0.5), (0.5, 1.0), (1.0, float("inf")))
 
@@ -41,10 +42,9 @@ def main() -> None:
     torch.set_num_threads(1)
     info = get_dataset(args.dataset)
     predictor = load_predictor(args.run)
-    cfg = predictor.config
-    if not hasattr(cfg, "joint_samples"):
+    if "shape" not in predictor.sampling_support.options:
         raise SystemExit(f"{args.run}: not a model of Gaussians")
-    cfg.joint_samples, cfg.eval_samples = 0, 0
+    update(predictor, joint_samples=0, samples=0)
     split = args.split or args.run.name
     windows = info.load(args.data_dir, split, args.part)
     speed, length, spread, error = [], [], [], []

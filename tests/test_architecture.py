@@ -6,7 +6,10 @@ Every import statement counts, those inside functions too; only those under
 
 from __future__ import annotations
 
-from tests._imports import import_graph
+import ast
+
+from cftraj.sampling import OLD_KEYS
+from tests._imports import SRC, import_graph, module_name
 
 #: Lowest first; a module may import modules of its own layer or below.
 LAYERS: tuple[tuple[str, ...], ...] = (
@@ -17,7 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cftraj.config",
         "cftraj.geometry",
         "cftraj.progress",
-        "cftraj.sampling_options",
+        "cftraj.sampling",
     ),
     ("cftraj.graph", "cftraj.losses", "cftraj.metrics"),
     ("cftraj.data", "cftraj.env", "cftraj.provenance", "cftraj.results"),
@@ -94,3 +97,68 @@ def test_the_checks_catch_what_they_guard_against() -> None:
         "cftraj.data.windows (layer 2) imports cftraj.models.social (layer 3)"
     ]
     assert not upward_imports({"cftraj.models.social": {"cftraj.data.windows"}})
+
+
+# -- who sets a predictor's sampling ---------------------------------------------------
+
+#: The modules that may set a predictor's sampling config: the config's own module
+#: (``configure``, ``update``) and the evaluation that applies the command line's flags.
+SAMPLING_SETTERS = {"cftraj.sampling", "cftraj.evaluate"}
+#: Attributes that are a predictor's sampling: its config, and the model-config fields
+#: the settings once were.
+SAMPLING_ATTRS = {"sampling", *OLD_KEYS, "joint_select"}
+BENCHMARKS = SRC.parents[1] / "benchmarks"
+
+
+def sampling_assignments(source: str) -> list[str]:
+    """Where ``source`` assigns a sampling attribute: ``x.sampling = ...``,
+    ``x.sampling.samples = ...``, ``x.eval_samples = ...`` (and ``+=``), or the same
+    through ``setattr`` / ``object.__setattr__`` with the name as a literal."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        targets: list[ast.expr] = []
+        if isinstance(node, ast.Assign):
+            targets = node.targets
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        for target in targets:
+            for t in target.elts if isinstance(target, ast.Tuple) else [target]:
+                chain = t
+                while isinstance(chain, ast.Attribute):
+                    if chain.attr in SAMPLING_ATTRS:
+                        found.append(f"line {node.lineno}: .{chain.attr} assigned")
+                        break
+                    chain = chain.value
+        if isinstance(node, ast.Call) and node.args[1:]:
+            func = node.func
+            name = func.id if isinstance(func, ast.Name) else getattr(func, "attr", "")
+            attr = node.args[1]
+            if name in ("setattr", "__setattr__") and isinstance(attr, ast.Constant):
+                if attr.value in SAMPLING_ATTRS:
+                    found.append(f"line {node.lineno}: {name}(..., {attr.value!r})")
+    return found
+
+
+def test_only_the_sampling_config_and_evaluate_set_a_predictors_sampling() -> None:
+    paths = [*SRC.rglob("*.py"), *BENCHMARKS.rglob("*.py")]
+    wrong = []
+    for path in paths:
+        where = module_name(path) if SRC in path.parents else str(path.relative_to(BENCHMARKS))
+        if where in SAMPLING_SETTERS:
+            continue
+        wrong += [f"{where} {hit}" for hit in sampling_assignments(path.read_text())]
+    assert not wrong, "set them with cftraj.sampling.update:\n" + "\n".join(wrong)
+
+
+def test_the_sampling_check_catches_each_way_of_setting() -> None:
+    bad = (
+        "model.sampling = s\n"
+        "model.sampling.samples = 3\n"
+        "cfg.eval_samples = 0\n"
+        "cfg.joint_samples, cfg.eval_samples = 0, 0\n"
+        "setattr(predictor.config, 'joint_spread', 1.0)\n"
+        "object.__setattr__(p, 'sampling', s)\n"
+    )
+    assert len(sampling_assignments(bad)) == 7  # the tuple assigns two
+    fine = "sampling = SamplingConfig()\nupdate(p, samples=3)\nx = p.sampling.samples\n"
+    assert sampling_assignments(fine) == []

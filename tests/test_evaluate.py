@@ -214,11 +214,11 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
     from cftraj.models.learned import ModelContext
 
     ctx = ModelContext(WindowSpec(1.0, 3, 3), grid=GridSpec.metric(5, 3, 2.0))
-    model = build_model("v-lstm", {"hidden_dim": 8, "eval_samples": 4}, ctx)
+    model = build_model("v-lstm", {"hidden_dim": 8}, ctx, {"samples": 4})
     set_sampling(model, 0.5, "window")
-    assert (model.config.eval_spread, model.config.eval_coupling) == (0.5, "window")
+    assert (model.sampling.spread, model.sampling.coupling) == (0.5, "window")
     set_sampling(model, None, None)  # leaves them as they are
-    assert (model.config.eval_spread, model.config.eval_coupling) == (0.5, "window")
+    assert (model.sampling.spread, model.sampling.coupling) == (0.5, "window")
     with pytest.raises(CftrajError, match="must be > 0"):
         set_sampling(model, 0.0)
     with pytest.raises(CftrajError, match="agent or window"):
@@ -226,18 +226,18 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
     with pytest.raises(CftrajError, match="iid or sobol"):
         set_sampling(model, draws="halton")
     set_sampling(model, draws="sobol")
-    assert model.config.eval_draws == "sobol" and model.config.eval_spread == 0.5
+    assert model.sampling.draws == "sobol" and model.sampling.spread == 0.5
     set_sampling(model, shape="polar", mean="network")
-    assert (model.config.eval_shape, model.config.eval_mean) == ("polar", "network")
+    assert (model.sampling.shape, model.sampling.mean) == ("polar", "network")
     with pytest.raises(CftrajError, match="gaussian or polar"):
         set_sampling(model, shape="curved")
     with pytest.raises(CftrajError, match="selected or network"):
         set_sampling(model, mean="median")
     sampled = create_predictor("cv-sampled")
     set_sampling(sampled, coupling="window", draws="sobol")
-    assert (sampled.coupling, sampled.draws) == ("window", "sobol")
+    assert (sampled.sampling.coupling, sampled.sampling.draws) == ("window", "sobol")
     set_sampling(sampled, 0.5)
-    assert sampled.spread == 0.5 and sampled.coupling == "window"
+    assert sampled.sampling.spread == 0.5 and sampled.sampling.coupling == "window"
     with pytest.raises(CftrajError, match="always turns and scales constant velocity"):
         set_sampling(sampled, shape="gaussian")
     vae = build_model("vae", {"hidden_dim": 8}, ctx)
@@ -246,8 +246,8 @@ def test_sampling_settings_reach_the_model_or_are_refused(tmp_path: Path, toy_da
         set_sampling(vae, mean="network")
     gan = build_model("s-gan", {"encoder_dim": 8, "decoder_dim": 8, "noise_dim": 2}, ctx)
     set_sampling(gan, coupling="window")
-    assert gan.config.noise_mix == "window"
-    with pytest.raises(CftrajError, match="only --sample-coupling"):
+    assert gan.sampling.coupling == "window" and gan.config.noise_mix == "agent"
+    with pytest.raises(CftrajError, match="only the coupling"):
         set_sampling(gan, draws="sobol")
     with pytest.raises(CftrajError, match="cv draws its samples otherwise"):
         set_sampling(create_predictor("cv"), coupling="window")
@@ -271,13 +271,13 @@ def test_selection_settings_reach_the_model_or_are_refused() -> None:
 
     grid = GridSpec.metric(5, 3, 2.0)
     ctx = ModelContext(WindowSpec(0.4, 4, 3), grid=grid, collision=CollisionGeometry("circle", 0.1))
-    model = build_model("v-lstm", {"hidden_dim": 8, "joint_samples": 8}, ctx)
+    model = build_model("v-lstm", {"hidden_dim": 8}, ctx, {"joint_samples": 8})
     set_selection(model, 0.5, 3.0)
-    assert (model.config.joint_spread, model.config.joint_collision_weight) == (0.5, 3.0)
+    assert (model.sampling.joint_spread, model.sampling.joint_collision_weight) == (0.5, 3.0)
     set_selection(model, None, None)  # leaves them as they are
-    assert (model.config.joint_spread, model.config.joint_collision_weight) == (0.5, 3.0)
+    assert (model.sampling.joint_spread, model.sampling.joint_collision_weight) == (0.5, 3.0)
     set_selection(model, weight=0.0)  # free collisions: a legal setting
-    assert model.config.joint_spread == 0.5 and model.config.joint_collision_weight == 0.0
+    assert model.sampling.joint_spread == 0.5 and model.sampling.joint_collision_weight == 0.0
     with pytest.raises(CftrajError, match="--joint-spread must be > 0"):
         set_selection(model, 0.0)
     with pytest.raises(CftrajError, match="--joint-weight must be >= 0"):

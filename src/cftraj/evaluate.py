@@ -56,7 +56,7 @@ from cftraj.metrics import (
 )
 from cftraj.models.base import Prediction, Predictor, check_prediction
 from cftraj.models.components import sample_collisions
-from cftraj.sampling_options import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
+from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES, update
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 
@@ -273,18 +273,15 @@ def _to_cpu(p: Prediction) -> Prediction:
 
 
 def set_samples(predictor: Predictor, k: int | None) -> None:
-    """Make a model that samples draw ``k`` samples at evaluation (its config's
-    ``eval_samples``, or ``k`` of ``cv-sampled``); models that do not sample, and
-    ``None``, leave it as it is."""
+    """Make a predictor that samples draw ``k`` samples at evaluation (its sampling
+    config's ``samples``); predictors that draw none (``samples`` 0: the Gaussian
+    models without samples asked for, constant velocity), and ``None``, leave it."""
     if k is None:
         return
     if k < 1:
         raise CftrajError(f"--samples must be at least 1, got {k}")
-    config = getattr(predictor, "config", None)
-    if config is not None and getattr(config, "eval_samples", 0) > 0:
-        config.eval_samples = k
-    elif isinstance(getattr(predictor, "k", None), int) and not hasattr(predictor, "config"):
-        predictor.k = k  # type: ignore[attr-defined]
+    if predictor.sampling.samples > 0 and "samples" in predictor.sampling_support.options:
+        update(predictor, samples=k)
 
 
 def set_sampling(
@@ -295,30 +292,22 @@ def set_sampling(
     shape: str | None = None,
     mean: str | None = None,
 ) -> None:
-    """How a model that samples draws its samples, for the models that take these
-    settings: ``spread`` scales the standard normal draws of the models that sample their
-    predicted Gaussians or, the VAE, its latent (their config's ``eval_spread``), and is
-    a factor on ``cv-sampled``'s fitted angle and speed spreads; ``coupling`` (``agent``
-    or ``window``) says whether a window's agents share their draws, ``draws`` (``iid``
-    or ``sobol``) whether a row's draws are independent or stratified
-    (:func:`cftraj.models.components.normal_draws`): those models' ``eval_coupling`` and
-    ``eval_draws``, ``cv-sampled``'s ``coupling`` and ``draws``, and S-GAN's
-    ``noise_mix`` (coupling only).  ``shape`` (``gaussian`` or ``polar``) and ``mean``
-    (``selected`` or ``network``) are the Gaussian models' ``eval_shape`` and
-    ``eval_mean`` (:class:`~cftraj.models.social.SocialLSTMConfig`).  ``None`` leaves a
-    setting as it is.
+    """How a predictor that samples draws its samples: its
+    :class:`~cftraj.sampling.SamplingConfig`'s ``spread`` (a factor on the standard
+    normal draws of the models that sample their predicted Gaussians or, the VAE, its
+    latent, and on ``cv-sampled``'s fitted angle and speed spreads), ``coupling``
+    (``agent`` or ``window``: whether a window's agents share their draws; S-GAN's
+    noise), ``draws`` (``iid`` or ``sobol``,
+    :func:`cftraj.models.components.normal_draws`), and for the Gaussian models
+    ``shape`` (``gaussian``, ``polar`` or ``polar-window``) and ``mean`` (``selected``
+    or ``network``).  ``None`` leaves a setting as it is.
 
     Raises:
-        CftrajError: a setting given for a model without it, or a bad value.
+        CftrajError: a setting given for a predictor that does not read it, or a bad
+            value.
     """
-    options = (
-        ("spread", spread),
-        ("coupling", coupling),
-        ("draws", draws),
-        ("shape", shape),
-        ("mean", mean),
-    )
-    asked = {option: value for option, value in options if value is not None}
+    given = {"spread": spread, "coupling": coupling, "draws": draws, "shape": shape, "mean": mean}
+    asked = {option: value for option, value in given.items() if value is not None}
     if not asked:
         return
     if spread is not None and not spread > 0:
@@ -333,50 +322,32 @@ def set_sampling(
             raise CftrajError(
                 f"--sample-{option} must be {' or '.join(choices)}, got {asked[option]!r}"
             )
+    support = predictor.sampling_support
     name = predictor.name or type(predictor).__name__
-    config = getattr(predictor, "config", None)
-    # Per kind of model: the object set, its attribute for each option it takes, and
-    # why it refuses the others.
-    if config is not None and hasattr(config, "eval_spread"):
-        target, why = config, ""
-        attrs = {"spread": "eval_spread", "coupling": "eval_coupling", "draws": "eval_draws"}
-        if hasattr(predictor, "latent_draws"):  # the VAE: its samples are its decoder's
-            why = f"{name} samples its latent, not its Gaussians"
-        else:
-            attrs |= {"shape": "eval_shape", "mean": "eval_mean"}
-    elif config is None and hasattr(predictor, "coupling") and hasattr(predictor, "draws"):
-        target, why = predictor, f"{name} always turns and scales constant velocity"
-        attrs = {"spread": "spread", "coupling": "coupling", "draws": "draws"}
-    elif config is not None and hasattr(config, "noise_mix"):
-        target, attrs = config, {"coupling": "noise_mix"}
-        why = (
-            f"{name} draws its noise from its own prior; only --sample-coupling (its "
-            "noise_mix) applies"
-        )
-    else:
+    if not support.options & {"spread", "coupling", "draws"}:
         raise CftrajError(
             "--sample-spread, --sample-coupling and --sample-draws apply to cv-sampled, "
             "s-gan (coupling) and the models that sample their predicted Gaussians "
             f"or their latent (cs-lstm, cf-lstm, v-lstm, s-lstm, vae); {name} draws its samples "
             "otherwise"
         )
-    refused = [f"--sample-{option}" for option in asked if option not in attrs]
+    refused = [f"--sample-{option}" for option in asked if option not in support.options]
     if refused:
-        raise CftrajError(f"{' and '.join(refused)}: {why}")
-    for option, value in asked.items():
-        setattr(target, attrs[option], value)
+        raise CftrajError(f"{' and '.join(refused)}: {support.why}")
+    update(predictor, **asked)
 
 
 def set_selection(
     predictor: Predictor, spread: float | None = None, weight: float | None = None
 ) -> None:
-    """The test-time joint selection's settings of a model that has one (its config's
-    ``joint_samples`` > 0, the packaged CF-LSTM): ``spread`` scales the candidate joint
-    samples' draws (``joint_spread``), ``weight`` is the cost of one colliding agent
-    (``joint_collision_weight``).  ``None`` leaves a setting as it is.
+    """The test-time joint selection's settings of a predictor that has one (its
+    sampling config's ``joint_samples`` > 0, the packaged CF-LSTM): ``spread`` scales
+    the candidate joint samples' draws (``joint_spread``), ``weight`` is the cost of one
+    colliding agent (``joint_collision_weight``).  ``None`` leaves a setting as it is.
 
     Raises:
-        CftrajError: a setting given for a model without the selection, or a bad value.
+        CftrajError: a setting given for a predictor without the selection, or a bad
+            value.
     """
     if spread is None and weight is None:
         return
@@ -384,17 +355,15 @@ def set_selection(
         raise CftrajError(f"--joint-spread must be > 0, got {spread}")
     if weight is not None and not weight >= 0:
         raise CftrajError(f"--joint-weight must be >= 0, got {weight}")
-    config = getattr(predictor, "config", None)
-    if getattr(config, "joint_samples", 0) <= 0:
+    options = predictor.sampling_support.options
+    if predictor.sampling.joint_samples <= 0 or "joint_spread" not in options:
         name = predictor.name or type(predictor).__name__
         raise CftrajError(
             f"--joint-spread and --joint-weight apply to a model with test-time joint "
-            f"selection (config joint_samples > 0, e.g. the packaged cf-lstm); {name} has none"
+            f"selection (sample joint_samples > 0, e.g. the packaged cf-lstm); {name} has none"
         )
-    if spread is not None:
-        config.joint_spread = spread
-    if weight is not None:
-        config.joint_collision_weight = weight
+    changes = {"joint_spread": spread, "joint_collision_weight": weight}
+    update(predictor, **{k: v for k, v in changes.items() if v is not None})
 
 
 def evaluate_splits(

@@ -10,13 +10,16 @@ import torch
 
 from cftraj.data.windows import WindowSet
 from cftraj.models import create_predictor
+from cftraj.sampling import SamplingConfig, update
 from tests.models.components._batches import batch_from_rows
 
 
 def test_samples_turn_and_scale_the_last_displacement() -> None:
     hist = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     batch = batch_from_rows(hist, [1], n_fut=3)
-    model = create_predictor("cv-sampled", angle_std=0.3, speed_std=0.2, k=4000)
+    model = create_predictor(
+        "cv-sampled", angle_std=0.3, speed_std=0.2, sampling=SamplingConfig(samples=4000)
+    )
     pred = model.predict(batch)
     torch.testing.assert_close(pred.mean[0], torch.tensor([[2.0, 0.0], [3.0, 0.0], [4.0, 0.0]]))
     assert pred.samples is not None and pred.samples.shape == (1, 4000, 3, 2)
@@ -28,12 +31,14 @@ def test_samples_turn_and_scale_the_last_displacement() -> None:
     torch.testing.assert_close(pred.samples[0, :, 2] - pred.samples[0, :, 1], step)
     torch.testing.assert_close(model.predict(batch).samples, pred.samples)  # reproducible
     # The spread scales both spreads as one: the same draws, turned and scaled less.
-    model.spread = 0.5
+    update(model, spread=0.5)
     half = model.predict(batch).samples[0, :, 0] - torch.tensor([1.0, 0.0])
     torch.testing.assert_close(torch.atan2(half[:, 1], half[:, 0]), angle / 2)
     torch.testing.assert_close(half.norm(dim=-1) - 1, (step.norm(dim=-1) - 1) / 2)
-    with pytest.raises(ValueError, match="spread > 0"):
-        create_predictor("cv-sampled", spread=0.0)
+    with pytest.raises(ValueError, match="spread must be > 0"):
+        update(model, spread=0.0)
+    with pytest.raises(ValueError, match="at least 1 for cv-sampled"):
+        update(model, samples=0)
 
 
 @pytest.mark.parametrize("draws", ["iid", "sobol"])
@@ -41,7 +46,8 @@ def test_window_coupling_turns_a_windows_agents_alike(draws: str) -> None:
     # Two windows: agents 0 and 1 (heading +x and +y) together, agent 2 alone.
     hist = np.array([[[0.0, 0.0], [1.0, 0.0]], [[5.0, 0.0], [5.0, 1.0]], [[0.0, 9.0], [1.0, 9.0]]])
     batch = batch_from_rows(hist, [2, 1], n_fut=2)
-    model = create_predictor("cv-sampled", k=500, coupling="window", draws=draws)
+    sampling = SamplingConfig(samples=500, coupling="window", draws=draws)
+    model = create_predictor("cv-sampled", sampling=sampling)
     step = model.predict(batch).samples[:, :, 0] - batch.hist[:, -1][:, None]  # (3, K, 2)
     # Agent 1's samples are agent 0's turned by its heading, +90 degrees.
     torch.testing.assert_close(torch.stack([step[1, :, 1], -step[1, :, 0]], dim=-1), step[0])
@@ -49,7 +55,7 @@ def test_window_coupling_turns_a_windows_agents_alike(draws: str) -> None:
     assert float(np.corrcoef(angle[0].numpy(), angle[2].numpy())[0, 1]) < 0.2
     assert float(angle[0].std()) == pytest.approx(0.436, rel=0.12)
     with pytest.raises(ValueError, match="coupling must be agent or window"):
-        create_predictor("cv-sampled", coupling="scene")
+        SamplingConfig(coupling="scene")
 
 
 def test_the_spreads_are_fitted_by_moment_matching() -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from cftraj.errors import CftrajError
 from cftraj.io import check_output_file, write_json_atomic
-from cftraj.sampling_options import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
+from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

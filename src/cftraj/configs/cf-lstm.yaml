@@ -16,15 +16,17 @@ model:
   # "Why the means did not learn"): the likelihood alone leaves easy agents' means behind.
   ade_weight: 1.0
   nll_trains_means: false
+# What it does at prediction time (cftraj.sampling.SamplingConfig).
+sample:
   # The flagship's collision avoidance (docs/collisions.md): at prediction, of 20
   # coherent joint samples of each window (the mean included), keep the likeliest
   # less 2 nats per colliding agent; and 20 samples for best-of-K metrics.  The
-  # paper's configuration: --set model.joint_samples=0 (and model.ade_weight=0
+  # paper's configuration: --set sample.joint_samples=0 (and model.ade_weight=0
   # model.nll_trains_means=true for its likelihood-only training).
   joint_samples: 20
   joint_collision_weight: 2.0
   joint_spread: 0.25
-  eval_samples: 20
+  samples: 20
 train:
   # The checkpoint kept and the stopping rule follow the validation ADE: past a few
   # thousand steps the validation NLL rises (the spreads fit the training windows)

@@ -11,10 +11,11 @@ model:
   vim_scale: 2.0
   vim_iterations: 5
   vim_stride: 5
-  eval_samples: 20
   frame: heading
   residual: true
   augment_rotation: false
+sample:
+  samples: 20
 train:
   # Checkpoint and stopping on the validation ADE of the mixture's mean. At 3e-3 it
   # was best at step 500 and worse after; at 1e-3 it fell to step 1,239 and flattened

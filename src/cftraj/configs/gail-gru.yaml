@@ -18,8 +18,9 @@ model:
   demo_batch_size: 512
   disc_updates: 2
   demo_windows: 500
-  eval_samples: 6
   val_windows: 128
+sample:
+  samples: 6
 train:
   # Rounds (one PPO rollout and update, then the discriminator's updates), validated
   # every 20 (docs/gail.md).

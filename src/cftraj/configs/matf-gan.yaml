@@ -12,13 +12,14 @@ model:
   tensor_lon: 32
   tensor_lat: 32
   k: 1
-  eval_samples: 20
   d_steps: 1
   g_steps: 1
   # Heading frames for the encoders and decoder; the tensor is in the ego's heading frame.
   frame: heading
   residual: true
   augment_rotation: false
+sample:
+  samples: 20
 train:
   lr: 0.001
   batch_size: 32

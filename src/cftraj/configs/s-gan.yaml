@@ -10,7 +10,6 @@ model:
   pool_hidden_dim: 512
   bottleneck_dim: 32
   k: 20
-  eval_samples: 20
   d_steps: 2
   g_steps: 1
   augment_rotation: true  # pool-net reads scene-frame offsets
@@ -18,6 +17,8 @@ model:
   # velocity (the original decodes plain displacements: --set model.residual=false).
   frame: heading
   residual: true
+sample:
+  samples: 20
 train:
   lr: 0.001
   batch_size: 64

@@ -8,7 +8,6 @@ model:
   prior: learned
   beta: 1.0
   recon: nll
-  eval_samples: 20
   augment_rotation: false
   # Heading-aligned frames make the network rotation-invariant (rotation
   # augmentation would change nothing).
@@ -20,6 +19,8 @@ model:
   # The prediction evaluated, the decode of the prior mean, trained by its own ADE: the
   # decoder otherwise only ever sees posterior latents (docs/baselines.md, "VAE").
   prior_ade_weight: 1.0
+sample:
+  samples: 20
 train:
   lr: 0.003
   batch_size: 32

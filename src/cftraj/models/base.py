@@ -12,13 +12,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import ClassVar, TypeVar
 
 import torch
 from torch import Tensor
 
 from cftraj.data.batch import SceneBatch
 from cftraj.errors import CftrajError
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 
 @dataclass
@@ -42,6 +43,11 @@ class Predictor(ABC):
 
     #: registry name, set by :func:`register_model`.
     name: str = ""
+    #: What it reads of its sampling config (nothing, unless a subclass says).
+    sampling_support: ClassVar[SamplingSupport] = SamplingSupport()
+    #: How it samples at prediction time: its class's defaults, until
+    #: :func:`cftraj.sampling.configure` gives an instance its own.
+    sampling: SamplingConfig = SamplingConfig()
 
     @abstractmethod
     def predict(self, batch: SceneBatch) -> Prediction:

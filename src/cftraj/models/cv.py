@@ -11,7 +11,8 @@ from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
 from cftraj.geometry import rotate
 from cftraj.models.base import Prediction, Predictor, register_model
-from cftraj.models.components import COUPLINGS, DRAWS, cv_offsets, normal_draws
+from cftraj.models.components import cv_offsets, normal_draws
+from cftraj.sampling import SamplingConfig, SamplingSupport, configure
 
 
 @register_model("cv")
@@ -45,56 +46,59 @@ class SampledConstantVelocity(Predictor):
     position, and ``speed_std`` the standard deviation of its mean future speed over its
     last observed speed, over the agents moving faster than :data:`FIT_MIN_SPEED`.
 
+    Its sampling config (:class:`~cftraj.sampling.SamplingConfig`) gives the samples
+    per agent, the seed of the draws (with the batch's first window), their coupling
+    (``window``: a window's agents share them, so joint sample ``k`` turns and scales
+    every agent alike), ``draws`` (``iid`` or ``sobol``:
+    :func:`~cftraj.models.components.normal_draws`) and ``spread``, a factor on both
+    spreads (``--sample-spread``), so a fitted pair can be widened or narrowed as one.
+
     Args:
         angle_std: radians (default 25 degrees).
         speed_std: relative.
-        k: samples per agent.
-        seed: seed of the draws (with the batch's first window).
-        coupling: ``agent`` (each agent its own draws) or ``window`` (a window's agents
-            share them: joint sample ``k`` turns and scales every agent alike).
-        draws: ``iid`` or ``sobol`` (stratified, each draw still Gaussian;
-            :func:`~cftraj.models.components.normal_draws`).
-        spread: a factor on both spreads at sampling time (``--sample-spread``), so a
-            fitted pair can be widened or narrowed as one.
+        sampling: how it samples (default: 20 samples, its class's defaults).
     """
+
+    sampling = SamplingConfig(samples=20)
+    sampling_support = SamplingSupport(
+        frozenset({"samples", "seed", "coupling", "draws", "spread"}),
+        "cv-sampled always turns and scales constant velocity",
+        min_samples=1,
+    )
 
     def __init__(
         self,
         angle_std: float = 0.436,
         speed_std: float = 0.3,
-        k: int = 20,
-        seed: int = 0,
-        coupling: str = "agent",
-        draws: str = "iid",
-        spread: float = 1.0,
+        sampling: SamplingConfig | None = None,
     ) -> None:
-        if angle_std < 0 or speed_std < 0 or k < 1 or not spread > 0:
-            raise ValueError("angle_std and speed_std must be >= 0, k >= 1 and spread > 0")
-        if coupling not in COUPLINGS or draws not in DRAWS:
-            raise ValueError("coupling must be agent or window and draws iid or sobol")
-        self.angle_std, self.speed_std, self.k, self.seed = angle_std, speed_std, k, seed
-        self.coupling, self.draws, self.spread = coupling, draws, spread
+        if angle_std < 0 or speed_std < 0:
+            raise ValueError("angle_std and speed_std must be >= 0")
+        self.angle_std, self.speed_std = angle_std, speed_std
+        if sampling is not None:
+            configure(self, sampling)
 
     def predict(self, batch: SceneBatch) -> Prediction:
+        sc = self.sampling
         n_fut = batch.fut.shape[1]
         last = batch.hist[:, -1]
         offsets = cv_offsets(batch, n_fut)  # (N, F, 2)
         gen = torch.Generator(device=last.device)
         first = int(batch.window_index[0]) if batch.num_windows else 0
-        gen.manual_seed(self.seed * 1_000_003 + first)
-        window = self.coupling == "window"
+        gen.manual_seed(sc.seed * 1_000_003 + first)
+        window = sc.coupling == "window"
         n = batch.num_windows if window else batch.num_rows
-        if self.draws == "iid":  # angles first, then speeds: the stream of earlier releases
+        if sc.draws == "iid":  # angles first, then speeds: the stream of earlier releases
             z = torch.stack(
-                [torch.randn(n, self.k, generator=gen, device=last.device) for _ in range(2)],
+                [torch.randn(n, sc.samples, generator=gen, device=last.device) for _ in range(2)],
                 dim=-1,
             )
         else:
-            z = normal_draws(n, self.k, gen, self.draws, last.device)
+            z = normal_draws(n, sc.samples, gen, sc.draws, last.device)
         if window:
             z = z[batch.window]
-        angle = z[..., 0] * (self.angle_std * self.spread)
-        scale = 1 + z[..., 1] * (self.speed_std * self.spread)
+        angle = z[..., 0] * (self.angle_std * sc.spread)
+        scale = 1 + z[..., 1] * (self.speed_std * sc.spread)
         scale = scale.clamp_min(0).to(last.dtype)
         c, s = torch.cos(angle).to(last.dtype), torch.sin(angle).to(last.dtype)
         turned = rotate(offsets[:, None], c[..., None], s[..., None]) * scale[..., None, None]

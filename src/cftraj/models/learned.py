@@ -29,6 +29,7 @@ from cftraj.data.windows import WindowSet, WindowSpec
 from cftraj.io import atomic_path
 from cftraj.losses.point import variety_loss
 from cftraj.models.base import Prediction, Predictor, check_prediction
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
@@ -143,6 +144,12 @@ class LearnedModel(nn.Module):
 class LearnedPredictor(LearnedModel, Predictor):
     """A learned model that predicts trajectories (every one except the teacher)."""
 
+    @classmethod
+    def sampling_defaults(cls, config: Any) -> dict[str, Any]:
+        """Sampling settings that follow the model's config where its sampling config
+        does not set them (none; S-GAN's coupling follows its training noise)."""
+        return {}
+
     def refine(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
         """What :meth:`predict` makes of ``forward``'s output at prediction time (the
         output itself; a model may choose among its samples here).  Training and
@@ -188,6 +195,7 @@ def save_model(
     meta = {
         "model": model.name,
         "config": to_dict(model.config),
+        **({"sampling": to_dict(model.sampling)} if isinstance(model, Predictor) else {}),
         "context": to_dict(model.context),
         **(extra or {}),
     }
@@ -220,11 +228,11 @@ class Adversarial(Protocol):
 
 
 def check_adversarial_config(config: Any) -> None:
-    """Refuse an :class:`Adversarial` model's config whose sampling, step or loss
-    fields (the ones the protocol names) are out of range."""
+    """Refuse an :class:`Adversarial` model's config whose sample, step or loss fields
+    (the ones the protocol names) are out of range."""
     c = config
-    if c.k < 1 or c.eval_samples < 1 or c.d_steps < 0 or c.g_steps < 1:
-        raise ValueError("k and eval_samples must be >= 1, d_steps >= 0, g_steps >= 1")
+    if c.k < 1 or c.d_steps < 0 or c.g_steps < 1:
+        raise ValueError("k must be >= 1, d_steps >= 0, g_steps >= 1")
     if min(c.l2_weight, c.adv_weight, c.g_clip, c.d_lr_scale) < 0:
         raise ValueError("loss weights, g_clip and d_lr_scale must be >= 0")
 
@@ -236,14 +244,20 @@ class AdversarialPredictor(LearnedPredictor):
 
     A subclass implements ``generate`` and ``_scores(batch, future)``, the
     discriminator's logits of the tracks whose future is ``future`` ``(N, F, 2)``.  Its
-    config carries the protocol's fields plus ``eval_samples``, ``real_label`` and
-    ``eval_seed``.  In training ``forward`` draws ``k`` samples per row; in eval mode
-    ``eval_samples``, the noise from a generator seeded by ``eval_seed`` and the batch's
-    first window (reproducible evaluation); ``mean`` is sample 0.
+    config carries the protocol's fields plus ``real_label``.  In training ``forward``
+    draws ``k`` samples per row; in eval mode the sampling config's ``samples``, the
+    noise from a generator seeded by its ``seed`` and the batch's first window
+    (reproducible evaluation); ``mean`` is sample 0.
     """
 
     adversarial = True
     discriminator: nn.Module
+    sampling = SamplingConfig(samples=20)
+    sampling_support = SamplingSupport(
+        frozenset({"samples", "seed"}),
+        "it draws its noise from its own prior, one sample as its point prediction",
+        min_samples=1,
+    )
 
     def generator_parameters(self) -> Iterator[nn.Parameter]:
         return (p for n, p in self.named_parameters() if not n.startswith("discriminator."))
@@ -264,8 +278,8 @@ class AdversarialPredictor(LearnedPredictor):
         else:
             gen = torch.Generator(device=batch.hist.device)
             first = int(batch.window_index[0]) if batch.num_windows else 0
-            gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
-            samples = self.generate(batch, self.config.eval_samples, gen)
+            gen.manual_seed(self.sampling.seed * 1_000_003 + first)
+            samples = self.generate(batch, self.sampling.samples, gen)
         return ModelOutput(mean=samples[:, 0], samples=samples)
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:

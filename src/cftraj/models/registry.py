@@ -11,8 +11,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 
@@ -29,7 +30,7 @@ import cftraj.models.cf_lstm
 import cftraj.models.cv
 import cftraj.models.social
 import cftraj.models.teacher.model  # noqa: F401
-from cftraj.config import from_dict
+from cftraj.config import ConfigError, from_dict, to_dict
 from cftraj.data.table import MAX_DT, MIN_DT
 from cftraj.errors import CftrajError
 from cftraj.models.base import REGISTRY, Predictor
@@ -42,6 +43,7 @@ from cftraj.models.learned import (
     context_fields,
 )
 from cftraj.models.pretrained import verify_pretrained
+from cftraj.sampling import SamplingConfig, configure, split_old_keys
 
 __all__ = [
     "available_models",
@@ -81,11 +83,33 @@ def model_class(name: str) -> type[LearnedModel]:
     return REGISTRY[name]
 
 
-def build_model(name: str, config: dict[str, Any] | None, context: ModelContext) -> LearnedModel:
-    """Instantiate ``name`` from a (possibly partial) config dict, strictly checked."""
+def build_model(
+    name: str,
+    config: Mapping[str, Any] | None,
+    context: ModelContext,
+    sampling: Mapping[str, Any] | None = None,
+) -> LearnedModel:
+    """Instantiate ``name`` from a (possibly partial) config dict and sample settings
+    (:class:`~cftraj.sampling.SamplingConfig` fields over the model's defaults), both
+    strictly checked.  A model config of the time before sampling had a config of its
+    own holds its sample settings (``eval_samples``, ``joint_*``...): they map
+    (:func:`~cftraj.sampling.split_old_keys`), the sample settings winning."""
     cls = model_class(name)
-    cfg = from_dict(cls.Config, config or {}, where=f"model {name}")
-    return cls(cfg, context)
+    model_cfg, old = split_old_keys(config or {})
+    cfg = from_dict(cls.Config, model_cfg, where=f"model {name}")
+    model = cls(cfg, context)
+    given = {**old, **(sampling or {})}
+    if not isinstance(model, Predictor):
+        if given:
+            raise ConfigError(f"sample {name}: {name} predicts no trajectories to sample")
+        return model
+    defaults = {**to_dict(cls.sampling), **model.sampling_defaults(cfg)}
+    sample = from_dict(SamplingConfig, {**defaults, **given}, where=f"sample {name}")
+    try:
+        configure(model, sample)
+    except ValueError as exc:
+        raise ConfigError(f"sample {name}: {exc}") from None
+    return model
 
 
 def create_predictor(name: str, **kwargs: Any) -> Predictor:
@@ -172,30 +196,56 @@ def _read_context(saved: Any, where: str) -> ModelContext:
     return context
 
 
-def read_model_meta(meta_path: Path) -> tuple[str, dict[str, Any], ModelContext]:
-    """``(model name, config, context)`` of a ``model.json``, checked with the config
-    schema training uses (:func:`cftraj.config.from_dict`) and the context's bounds.
+class ModelMeta(NamedTuple):
+    """What a ``model.json`` describes, checked: the model's registry name, its config
+    and sample settings (mappings, as :func:`build_model` takes them) and its context."""
 
-    Raises:
-        CftrajError: naming the file and what is wrong (not UTF-8, not JSON, not an
-            object, an unknown model, a bad config or context value).
-    """
+    name: str
+    config: dict[str, Any]
+    context: ModelContext
+    sampling: dict[str, Any]
+
+
+def _json_object(path: Path) -> dict[str, Any]:
+    """The JSON object in ``path``, or a :class:`CftrajError` naming what it is not."""
     try:
-        text = meta_path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise CftrajError(
-            f"{meta_path}: not UTF-8 text (byte {exc.start}: {exc.reason}); cftraj writes "
+            f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); cftraj writes "
             "model.json as UTF-8 JSON"
         ) from None
     try:
         meta = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise CftrajError(f"{meta_path}: not a cftraj model description: {exc}") from None
+        raise CftrajError(f"{path}: not a cftraj model description: {exc}") from None
     if not isinstance(meta, dict):
         raise CftrajError(
-            f"{meta_path}: not a cftraj model description: expected a JSON object, got "
+            f"{path}: not a cftraj model description: expected a JSON object, got "
             f"{type(meta).__name__}"
         )
+    return meta
+
+
+def _check_finite(obj: Any, where: str) -> None:
+    """Refuse a config whose numbers a saved config never holds (not finite)."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise CftrajError(f"{where}.{f.name}: must be a finite number, got {value}")
+
+
+def read_model_meta(meta_path: Path) -> ModelMeta:
+    """What a ``model.json`` describes, checked with the config schema training uses
+    (:func:`cftraj.config.from_dict`) and the context's bounds.  A file written before
+    sampling had a config of its own holds its sample settings in ``config``
+    (:func:`~cftraj.sampling.split_old_keys`); one written since, in ``sampling``.
+
+    Raises:
+        CftrajError: naming the file and what is wrong (not UTF-8, not JSON, not an
+            object, an unknown model, a bad config, sampling or context value).
+    """
+    meta = _json_object(meta_path)
     missing = [k for k in ("model", "config", "context") if k not in meta]
     if missing:
         raise CftrajError(f"{meta_path}: not a cftraj model description: no {', '.join(missing)}")
@@ -204,29 +254,32 @@ def read_model_meta(meta_path: Path) -> tuple[str, dict[str, Any], ModelContext]
         raise CftrajError(
             f"{meta_path}: unknown model {name!r}; available: {', '.join(available_models())}"
         )
-    config = meta["config"]
-    if not isinstance(config, dict):
-        raise CftrajError(
-            f"{meta_path} config: expected a mapping of settings, got {_brief(config)}"
-        )
+    for key in ("config", "sampling"):
+        if not isinstance(meta.get(key, {}), dict):
+            raise CftrajError(
+                f"{meta_path} {key}: expected a mapping of settings, got {_brief(meta[key])}"
+            )
     context = _read_context(meta["context"], f"{meta_path} context")
+    config, old = split_old_keys(meta["config"])
+    sampling = {**old, **meta.get("sampling", {})}
     # The config is checked the way training checks it (unknown keys, types, ranges),
     # and for what a saved config never holds: a number that is not finite, a scale
     # that is not positive (the networks divide by it).
-    checked = from_dict(model_class(name).Config, config, where=f"{meta_path} config")
-    for f in dataclasses.fields(checked):
-        value = getattr(checked, f.name)
-        if isinstance(value, float) and not math.isfinite(value):
-            raise CftrajError(f"{meta_path} config.{f.name}: must be a finite number, got {value}")
+    cls = model_class(name)
+    checked = from_dict(cls.Config, config, where=f"{meta_path} config")
+    _check_finite(checked, f"{meta_path} config")
     scale = getattr(checked, "pos_scale", None)
     if scale is not None and not scale > 0:
         raise CftrajError(f"{meta_path} config.pos_scale: must be positive metres, got {scale}")
-    return name, config, context
+    if sampling:
+        where = f"{meta_path} sampling"
+        _check_finite(from_dict(SamplingConfig, sampling, where=where), where)
+    return ModelMeta(name, config, context, sampling)
 
 
-def _build_checked(name: str, config: dict[str, Any], context: ModelContext, where: Path) -> Any:
+def _build_checked(meta: ModelMeta, where: Path) -> Any:
     try:
-        return build_model(name, config, context)
+        return build_model(meta.name, meta.config, meta.context, meta.sampling)
     except CftrajError:
         raise
     except (TypeError, ValueError, KeyError, AttributeError, RuntimeError) as exc:
@@ -254,14 +307,15 @@ def load_model(
         raise CftrajError(
             f"{folder}: no {WEIGHTS_FILE} and {META_FILE} here (is training finished?)"
         )
-    name, config, context = read_model_meta(meta_path)
+    meta = read_model_meta(meta_path)
+    name = meta.name
     try:
         with safe_open(str(weights), framework="pt") as fh:
             shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in fh.keys()}
     except (SafetensorError, OSError) as exc:
         raise CftrajError(f"{weights}: not a valid safetensors file: {exc}") from None
     with torch.device("meta"):
-        skeleton = _build_checked(name, config, context, meta_path)
+        skeleton = _build_checked(meta, meta_path)
     expected = {k: tuple(v.shape) for k, v in skeleton.state_dict().items()}
     missing = [k for k in expected if k not in shapes]
     unexpected = [k for k in shapes if k not in expected]
@@ -277,7 +331,7 @@ def load_model(
         )
     parameters = {k for k, _ in skeleton.named_parameters()}
     del skeleton
-    model = _build_checked(name, config, context, meta_path)
+    model = _build_checked(meta, meta_path)
     try:
         state = load_file(str(weights), device=str(map_location))
     except (SafetensorError, OSError) as exc:

@@ -12,7 +12,7 @@ the loss is the bivariate Gaussian NLL over rows and valid future steps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import torch
@@ -27,11 +27,7 @@ from cftraj.metrics.collisions import headings_from_motion
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.base import register_model
 from cftraj.models.components import (
-    COUPLINGS,
-    DRAWS,
     AugmentConfig,
-    Coupling,
-    Draws,
     FrameConfig,
     FramedModel,
     GridPairs,
@@ -51,7 +47,7 @@ from cftraj.models.components import (
     polar_samples,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
-from cftraj.sampling_options import EVAL_MEANS, EVAL_SHAPES, EvalMean, EvalShape
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 
 @dataclass
@@ -92,45 +88,6 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             ground-truth futures.
         collision_margin: clearance, metres, below which the penalty starts.
         collision_temperature: softness of its hinge, metres.
-        eval_samples: at prediction, this many coherent samples of the predicted
-            Gaussians as the model's samples, for best-of-K metrics (0: none; models
-            with samples of their own keep those).
-        eval_spread: those samples' standard normal draws are scaled by this (1: the
-            predicted Gaussians themselves; below 1, nearer the means;
-            ``cftraj evaluate --sample-spread``).
-        eval_coupling: how those samples of a window's agents relate: ``agent``
-            (independent draws) or ``window`` (the window's agents share each draw, read
-            in each agent's heading frame, so joint sample ``k`` puts every agent at the
-            same quantile of its Gaussian along and across its motion; each agent's own
-            samples are distributed the same either way;
-            ``cftraj evaluate --sample-coupling``).
-        eval_draws: ``iid`` (independent standard normal draws) or ``sobol`` (a
-            randomly shifted Sobol set: each draw is still exactly standard normal, and
-            the K draws of a row cover the Gaussian evenly;
-            :mod:`cftraj.models.components.draws`, ``cftraj evaluate --sample-draws``).
-        eval_shape: ``gaussian`` (those samples are the predicted Gaussians' coherent
-            samples, :func:`~cftraj.models.components.coherent_samples`) or ``polar``
-            (the mean's own motion turned and stretched, by angle and speed spreads read
-            off its Gaussian at the horizon, as ``cv-sampled`` turns constant velocity:
-            :func:`~cftraj.models.components.polar_samples`; a mean standing still stays
-            still; ``cftraj evaluate --sample-shape``) or ``polar-window`` (polar, with
-            one angle and one speed spread per scene window, read off the sums of its
-            agents' spreads and motions).
-        eval_mean: the mean those samples are drawn around: ``selected`` (the joint
-            selection's choice, the point prediction) or ``network`` (the network's own
-            mean, before the selection moves it away from collisions; the same without a
-            selection; ``cftraj evaluate --sample-mean``).
-        joint_samples: at prediction (``predict``, not in training or validation), draw
-            this many joint samples of each window
-            (the row's own samples where the model has them, else coherent samples of
-            its Gaussians) and keep the one with the best likelihood less
-            ``joint_collision_weight`` per colliding agent, the mean included
-            (:mod:`cftraj.models.components.joint`); 0: predict the mean.
-        joint_collision_weight: cost of one colliding agent in that choice, against a
-            joint sample's log-density.
-        joint_spread: the coherent samples' standard normal draws are scaled by this
-            (below 1: candidates nearer the mean, so a choice moves the prediction less).
-        joint_seed: seed of the joint samples (with the batch's first window).
         residual_growth: with ``residual``, the decoded offsets from constant velocity
             are scaled by ``(t / F) ** p`` at step ``t`` of ``F``: ``constant`` (p = 0),
             ``linear`` (1) or ``quadratic`` (2).  A constant acceleration leaves constant
@@ -179,16 +136,6 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
     nce_steps: int = 4
     nce_radius: float | None = None
     nce_temperature: float = 0.1
-    eval_samples: int = 0
-    eval_spread: float = 1.0
-    eval_coupling: Coupling = "agent"
-    eval_draws: Draws = "iid"
-    eval_shape: EvalShape = "gaussian"
-    eval_mean: EvalMean = "selected"
-    joint_samples: int = 0
-    joint_collision_weight: float = 100.0
-    joint_spread: float = 1.0
-    joint_seed: int = 0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -201,24 +148,6 @@ class SocialLSTMConfig(FrameConfig, AugmentConfig):
             raise ValueError("collision weights and margin must be >= 0")
         if self.nce_weight < 0 or self.nce_steps < 1 or not self.nce_temperature > 0:
             raise ValueError("nce_weight must be >= 0, nce_steps >= 1, nce_temperature > 0")
-        if self.eval_samples < 0:
-            raise ValueError(f"eval_samples must be >= 0, got {self.eval_samples}")
-        if not self.eval_spread > 0:
-            raise ValueError(f"eval_spread must be > 0, got {self.eval_spread}")
-        for name, choices in (
-            ("eval_coupling", COUPLINGS),
-            ("eval_draws", DRAWS),
-            ("eval_shape", EVAL_SHAPES),
-            ("eval_mean", EVAL_MEANS),
-        ):
-            if getattr(self, name) not in choices:
-                raise ValueError(
-                    f"{name} must be {' or '.join(choices)}, got {getattr(self, name)!r}"
-                )
-        if self.joint_samples < 0 or self.joint_collision_weight < 0 or self.joint_spread <= 0:
-            raise ValueError(
-                "joint_samples and joint_collision_weight must be >= 0, joint_spread > 0"
-            )
         if self.collision_temperature < 0:
             raise ValueError("collision_temperature must be >= 0")
         if min(self.mse_weight, self.ade_weight) < 0:
@@ -231,6 +160,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
     """The shared encoder–pooling–decoder; subclasses fix the registry name and defaults."""
 
     Config = SocialLSTMConfig
+    #: Every sampling setting applies: its samples are its Gaussians'.
+    sampling_support = SamplingSupport(frozenset(f.name for f in fields(SamplingConfig)), "")
 
     def __init__(self, config: SocialLSTMConfig, context: ModelContext) -> None:
         super().__init__(config, context)
@@ -338,44 +269,49 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         return augmented_forward(self._forward, batch, self.config, self.training)
 
     def refine(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
-        """At prediction: with ``joint_samples``, the kept joint sample
-        (:meth:`select_joint`); with ``eval_samples`` and no samples of the model's own,
-        coherent samples of the predicted Gaussians (for best-of-K metrics)."""
-        cfg = self.config
+        """At prediction, under its :class:`~cftraj.sampling.SamplingConfig`: with
+        ``joint_samples``, the kept joint sample (:meth:`select_joint`); with
+        ``samples`` and no samples of the model's own, samples of the predicted
+        Gaussians (for best-of-K metrics)."""
+        sc = self.sampling
         network = out
-        if cfg.joint_samples > 0:
+        if sc.joint_samples > 0:
             out = self.select_joint(batch, out)
-        if cfg.eval_samples > 0 and out.samples is None and out.gaussian is not None:
-            around = (network if cfg.eval_mean == "network" else out).gaussian
+        if sc.samples > 0 and out.samples is None and out.gaussian is not None:
+            around = (network if sc.mean == "network" else out).gaussian
             assert around is not None
-            gen = torch.Generator(device=around.device)
-            first = int(batch.window_index[0]) if batch.num_windows else 0
-            gen.manual_seed(cfg.joint_seed * 1_000_003 + first + 1)
-            window = cfg.eval_coupling == "window"
-            groups = (batch.window, batch.num_windows) if window else None
-            kw = {"spread": cfg.eval_spread, "groups": groups, "draws": cfg.eval_draws}
-            if cfg.eval_shape in ("polar", "polar-window"):
-                last = last_position(batch)
-                per_window = cfg.eval_shape == "polar-window"
-                spread_groups = (batch.window, batch.num_windows) if per_window else None
-                samples, _ = polar_samples(
-                    around, last, cfg.eval_samples, gen, spread_groups=spread_groups, **kw
-                )
-            else:
-                headings = last_heading(batch) if window else None
-                samples, _ = coherent_samples(
-                    around, cfg.eval_samples, gen, headings=headings, **kw
-                )
-            out = ModelOutput(out.mean, out.gaussian, samples, out.aux)
+            out = ModelOutput(out.mean, out.gaussian, self.draw_samples(batch, around), out.aux)
         return out
+
+    def draw_samples(self, batch: SceneBatch, gaussian: Tensor) -> Tensor:
+        """``(N, K, F, 2)`` samples of the Gaussians ``gaussian`` ``(N, F, 5)`` under the
+        sampling config's ``samples``, ``spread``, ``coupling``, ``draws`` and
+        ``shape``, seeded by its ``seed`` and the batch's first window."""
+        sc = self.sampling
+        gen = torch.Generator(device=gaussian.device)
+        first = int(batch.window_index[0]) if batch.num_windows else 0
+        gen.manual_seed(sc.seed * 1_000_003 + first + 1)
+        window = sc.coupling == "window"
+        groups = (batch.window, batch.num_windows) if window else None
+        kw = {"spread": sc.spread, "groups": groups, "draws": sc.draws}
+        if sc.shape in ("polar", "polar-window"):
+            per_window = sc.shape == "polar-window"
+            spread_groups = (batch.window, batch.num_windows) if per_window else None
+            samples, _ = polar_samples(
+                gaussian, last_position(batch), sc.samples, gen, spread_groups=spread_groups, **kw
+            )
+        else:
+            headings = last_heading(batch) if window else None
+            samples, _ = coherent_samples(gaussian, sc.samples, gen, headings=headings, **kw)
+        return samples
 
     def select_joint(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
         """The window's joint sample with the best likelihood less the collision cost
-        (see ``joint_samples``) as the prediction: the means move to it, the spreads
-        stay, the model's own samples (if any) too; ``aux["joint_index"]`` holds the
-        choice per window (0: the mean)."""
+        (the sampling config's ``joint_*``) as the prediction: the means move to it,
+        the spreads stay, the model's own samples (if any) too; ``aux["joint_index"]``
+        holds the choice per window (0: the mean)."""
         assert out.mean is not None and out.gaussian is not None
-        cfg = self.config
+        sc = self.sampling
         if self.context.collision is None:
             raise ValueError("joint selection needs the dataset's collision geometry")
         if out.samples is not None:
@@ -383,14 +319,14 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         else:
             gen = torch.Generator(device=out.mean.device)
             first = int(batch.window_index[0]) if batch.num_windows else 0
-            gen.manual_seed(cfg.joint_seed * 1_000_003 + first)
+            gen.manual_seed(sc.seed * 1_000_003 + first)
             drawn, score = coherent_samples(
-                out.gaussian, cfg.joint_samples, gen, spread=cfg.joint_spread
+                out.gaussian, sc.joint_samples, gen, spread=sc.joint_spread
             )
             score = torch.cat([score.new_zeros(score.shape[0], 1), score], dim=1)
         candidates = torch.cat([out.mean[:, None], drawn], dim=1)
         index = choose_joint(
-            batch, candidates, score, self.context.collision, cfg.joint_collision_weight
+            batch, candidates, score, self.context.collision, sc.joint_collision_weight
         )
         rows = torch.arange(batch.num_rows, device=index.device)
         mean = candidates[rows, index[batch.window]]

@@ -266,7 +266,7 @@ def train_gail(
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
         raise CftrajError(f"{info.name}/{split}: no training or validation windows in {data_dir}")
     context = ModelContext.of(info, train_ws)
-    model = build_model(model_name, run_cfg["model_config"], context)
+    model = build_model(model_name, run_cfg["model_config"], context, run_cfg["sample"])
     assert isinstance(model, GAILPredictor)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "config.yaml") as tmp:

@@ -3,7 +3,8 @@
 A run folder holds::
 
     config.yaml          the effective configuration (defaults + file + --set overrides):
-                         model, dataset, split, data_dir, teacher, model_config, train
+                         model, dataset, split, data_dir, teacher, model_config, sample,
+                         train
     run.json             versions, seed, data fingerprint, best validation loss
     checkpoints/         Lightning checkpoints (last.ckpt to resume, best.ckpt)
     logs/version_N/      metrics.csv: losses and validation metrics (one folder per attempt)
@@ -44,6 +45,7 @@ from cftraj.io import (
 from cftraj.models import build_model, load_model, model_class
 from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, ModelContext, save_model
 from cftraj.provenance import fingerprint, versions
+from cftraj.sampling import split_old_keys
 from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.schedule import ScheduleKind
 
@@ -187,16 +189,32 @@ def parse_duration(text: str | float) -> float:
     return seconds
 
 
+#: The sections of a training config: the model's hyperparameters, how it samples at
+#: prediction time (:class:`~cftraj.sampling.SamplingConfig`), the optimisation.
+SECTIONS = ("model", "sample", "train")
+
+
 def default_config(model: str) -> dict[str, Any]:
-    """The packaged defaults ``cftraj/configs/<model>.yaml`` (``model:`` and ``train:``)."""
+    """The packaged defaults ``cftraj/configs/<model>.yaml`` (``model:``, ``sample:``
+    and ``train:``)."""
     path = resources.files("cftraj") / "configs" / f"{model}.yaml"
     if not path.is_file():
         return {}
     data = yaml.safe_load(path.read_text()) or {}
-    unknown = set(data) - {"model", "train"}
+    unknown = set(data) - set(SECTIONS)
     if unknown:
         raise ConfigError(f"{path}: unknown sections {sorted(unknown)}")
     return data
+
+
+def with_sample_section(cfg: dict[str, Any]) -> dict[str, Any]:
+    """A config's sample settings in its ``sample:`` section: those a ``model:``
+    section holds under their old names (``eval_samples``, ``joint_*``...,
+    :func:`~cftraj.sampling.split_old_keys`) move there, ``sample:`` winning."""
+    model, old = split_old_keys(cfg.get("model") or {})
+    if not old:
+        return cfg
+    return {**cfg, "model": model, "sample": {**old, **(cfg.get("sample") or {})}}
 
 
 def effective_config(
@@ -204,22 +222,27 @@ def effective_config(
     config_file: str | Path | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Defaults, then the user's YAML file, then ``--set`` overrides; strictly checked."""
+    """Defaults, then the user's YAML file, then ``--set`` overrides; strictly checked
+    (the sample settings where the model is built)."""
     cfg = default_config(model)
     if config_file is not None:
         user = load_yaml(config_file)
-        unknown = set(user) - {"model", "train"}
+        unknown = set(user) - set(SECTIONS)
         if unknown:
             raise ConfigError(
-                f"{config_file}: unknown sections {sorted(unknown)} (use model:, train:)"
+                f"{config_file}: unknown sections {sorted(unknown)} (use model:, sample:, train:)"
             )
-        cfg = merge(cfg, user)
+        cfg = merge(cfg, with_sample_section(user))
     for key, value in (overrides or {}).items():
-        if key not in ("model", "train"):
-            raise ConfigError(f"--set {key}=...: keys start with model. or train.")
-        cfg = merge(cfg, {key: value})
+        if key not in SECTIONS:
+            raise ConfigError(f"--set {key}=...: keys start with model., sample. or train.")
+        cfg = merge(cfg, with_sample_section({key: value}))
     train = from_dict(TrainConfig, cfg.get("train", {}), where="train")
-    return {"model": dict(cfg.get("model", {})), "train": to_dict(train)}
+    return {
+        "model": dict(cfg.get("model", {})),
+        "sample": dict(cfg.get("sample", {})),
+        "train": to_dict(train),
+    }
 
 
 #: Disk estimate of one run folder (best and last checkpoints with optimizer state,
@@ -319,6 +342,7 @@ def _train(
         "data_dir": _resolved(data_dir),
         "teacher": None if teacher is None else _resolved(teacher),
         "model_config": cfg["model"],
+        "sample": cfg["sample"],
         "train": cfg["train"],
     }
     cfg_path = out / "config.yaml"
@@ -344,7 +368,7 @@ def _train(
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
         raise CftrajError(f"{dataset}/{split}: no training or validation windows in {data_dir}")
     context = ModelContext.of(info, train_ws)
-    model = build_model(model_name, cfg["model"], context)
+    model = build_model(model_name, cfg["model"], context, cfg["sample"])
     _attach_teacher(model, teacher)
 
     out.mkdir(parents=True, exist_ok=True)
@@ -515,11 +539,15 @@ def _resolved(path: str | Path) -> str:
 
 
 def _with_resolved_paths(saved: Any) -> Any:
-    """A saved run config with its paths resolved (folders written before paths were
-    saved resolved hold them as typed, relative to where training ran)."""
+    """A saved run config as today's: its paths resolved (folders written before paths
+    were saved resolved hold them as typed, relative to where training ran), its sample
+    settings in ``sample`` (those written before it held them in ``model_config``)."""
     if not isinstance(saved, dict):
         return saved
     out = dict(saved)
+    if isinstance(out.get("model_config"), dict) and "sample" not in out:
+        model, sample = split_old_keys(out["model_config"])
+        out.update(model_config=model, sample=sample)
     for key in ("data_dir", "teacher"):
         if isinstance(out.get(key), str):
             out[key] = _resolved(out[key])

@@ -14,6 +14,7 @@ from cftraj.losses.point import masked_mean_sq_error
 from cftraj.models import build_model
 from cftraj.models.baselines.vae import VAE
 from cftraj.models.learned import ModelContext
+from cftraj.sampling import update
 from cftraj.train.run import safe_load_checkpoint
 from tests._logs import logged, val_losses
 from tests.models.baselines._helpers import (
@@ -40,18 +41,18 @@ def test_eval_outputs_and_never_reads_the_future() -> None:
 
 def test_latent_draws_follow_the_sampling_settings() -> None:
     torch.manual_seed(0)
-    model = build_model("vae", {"eval_samples": 8, "hidden_dim": 16, "z_dim": 5}, CTX)
+    model = build_model("vae", {"hidden_dim": 16, "z_dim": 5}, CTX, {"samples": 8})
     model.eval()
     batch = random_batch(0, [3, 2])
     gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
     iid = model.latent_draws(batch, gen())
     # Independent per agent: the stream of torch.randn, so earlier numbers stand.
     torch.testing.assert_close(iid, torch.randn(5, 8, 5, generator=gen()))
-    model.config.eval_coupling = "window"
+    update(model, coupling="window")
     shared = model.latent_draws(batch, gen())
     assert torch.equal(shared[0], shared[2]) and torch.equal(shared[3], shared[4])
     assert not torch.equal(shared[0], shared[3])
-    model.config.eval_draws, model.config.eval_spread = "sobol", 0.5
+    update(model, draws="sobol", spread=0.5)
     sobol = model.latent_draws(batch, gen())
     assert sobol.shape == (5, 8, 5) and torch.equal(sobol[0], sobol[1])
     u = torch.special.ndtr(2 * sobol[0]).sort(dim=0).values  # back to uniforms, per axis

@@ -28,7 +28,8 @@ variational Bayes' closed-form updates: see docs/baselines.md.
 
 **Predictions.** ``mean`` is the mixture mean, ``gaussian`` the moment-matched
 bivariate Gaussian of every step, ``samples`` draws of (class, component) and then a
-whole track from its conditional Gaussian (seeded by ``eval_seed``).
+whole track from its conditional Gaussian (the sampling config's ``samples``, seeded
+by its ``seed``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from cftraj.models.components import (
 from cftraj.models.components.decoder import RHO_SCALE, SIGMA_FLOOR
 from cftraj.models.components.maneuvers import LAT_CLASSES, LON_CLASSES, maneuver_labels
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 __all__ = ["CVGMM", "CVGMMConfig", "condition_mixture", "vim_reweight"]
 
@@ -77,8 +79,6 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
         vim_iterations: mean-field updates.
         vim_stride: the closest approach is taken every this many future steps (and
             at the last).
-        eval_samples: samples per row in eval mode (K).
-        eval_seed: seed of the evaluation draws.
         residual, frame, pos_scale, augment_rotation, augment_mirror, augment_speed: the
             shared ones.
     """
@@ -93,13 +93,11 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
     vim_scale: float = 2.0
     vim_iterations: int = 5
     vim_stride: int = 5
-    eval_samples: int = 20
-    eval_seed: int = 0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if min(self.components, self.hist_points, self.eval_samples, self.vim_stride) < 1:
-            raise ValueError("components, hist_points, eval_samples and vim_stride must be >= 1")
+        if min(self.components, self.hist_points, self.vim_stride) < 1:
+            raise ValueError("components, hist_points and vim_stride must be >= 1")
         if not self.reg_covar > 0 or not self.vim_scale > 0 or self.vim_iterations < 0:
             raise ValueError("reg_covar and vim_scale must be > 0, vim_iterations >= 0")
 
@@ -183,6 +181,12 @@ class CVGMM(FramedModel, LearnedPredictor):
     the vehicle interaction model re-weighting the maneuvers."""
 
     Config = CVGMMConfig
+    sampling = SamplingConfig(samples=20)
+    sampling_support = SamplingSupport(
+        frozenset({"samples", "seed"}),
+        "it draws (class, component) and then a whole track from its mixture",
+        min_samples=1,
+    )
     config: CVGMMConfig
 
     def __init__(self, config: CVGMMConfig, context: ModelContext) -> None:
@@ -341,10 +345,10 @@ class CVGMM(FramedModel, LearnedPredictor):
     def _draw(self, batch: SceneBatch, weight: Tensor, cmean: Tensor, ccov: Tensor) -> Tensor:
         """``(N, K, Dy)`` local tracks: a (class, component) by ``weight`` ``(N, M, C)``,
         then its conditional Gaussian."""
-        n, k = weight.shape[0], self.config.eval_samples
+        n, k = weight.shape[0], self.sampling.samples
         gen = torch.Generator(device=weight.device)
         first = int(batch.window_index[0]) if batch.num_windows else 0
-        gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
+        gen.manual_seed(self.sampling.seed * 1_000_003 + first)
         flat = weight.reshape(n, -1).clamp_min(0)
         pick = torch.multinomial(flat + 1e-12, k, replacement=True, generator=gen)  # (N, K)
         dy = cmean.shape[-1]

@@ -14,8 +14,8 @@ at the data's time step, in a scene built from the batch alone: the rows that ar
 driven follow their constant-velocity extrapolation (their futures are what is being
 predicted).  GAIL-GRU drives each row in its own copy of its window; PS-GAIL drives all
 of a window's rows together.  ``mean`` is the rollout of the policy's mean action,
-``samples`` ``eval_samples`` rollouts of sampled actions (seeded by ``eval_seed`` and
-the batch's first window).  A row without its last two observed points has no speed to
+``samples`` the sampling config's ``samples`` rollouts of sampled actions (seeded by its
+``seed`` and the batch's first window).  A row without its last two observed points has no speed to
 start from and is extrapolated at constant velocity.
 
 The networks need the ``rl`` extra (stable-baselines3, sb3-contrib, imitation); they are
@@ -36,6 +36,7 @@ from cftraj.env.driving import DrivingSim, EnvConfig
 from cftraj.errors import CftrajError
 from cftraj.models.base import register_model
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 __all__ = ["GAILConfig", "GAILGRU", "GAILPredictor", "PSGAIL", "require_rl"]
 
@@ -76,8 +77,6 @@ class GAILConfig:
         disc_updates: discriminator updates per round (one round = one PPO rollout
             and update).
         demo_windows: windows whose recorded futures become demonstrations.
-        eval_samples: sampled rollouts per row at prediction (best-of-K).
-        eval_seed: seed of those samples.
         val_windows: validation windows whose rollout ADE selects the kept weights.
     """
 
@@ -105,8 +104,6 @@ class GAILConfig:
     demo_batch_size: int = 512
     disc_updates: int = 2
     demo_windows: int = 500
-    eval_samples: int = 6
-    eval_seed: int = 0
     val_windows: int = 128
 
     def __post_init__(self) -> None:
@@ -123,7 +120,6 @@ class GAILConfig:
             "demo_batch_size",
             "disc_updates",
             "demo_windows",
-            "eval_samples",
             "val_windows",
         )
         for name in counts:
@@ -160,6 +156,10 @@ class GAILPredictor(LearnedPredictor):
 
     Config = GAILConfig
     config: GAILConfig
+    sampling = SamplingConfig(samples=6)
+    sampling_support = SamplingSupport(
+        frozenset({"samples", "seed"}), "it rolls out sampled actions of its policy", min_samples=1
+    )
     monitor = "ade"
     #: Which trainer ``cftraj train`` hands the model to.
     trainer: ClassVar[str] = "gail"
@@ -209,8 +209,8 @@ class GAILPredictor(LearnedPredictor):
     def forward(self, batch: SceneBatch) -> ModelOutput:
         gen = torch.Generator()
         first = int(batch.window_index[0]) if batch.num_windows else 0
-        gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
-        futures = self.rollout(batch, self.config.eval_samples, gen)
+        gen.manual_seed(self.sampling.seed * 1_000_003 + first)
+        futures = self.rollout(batch, self.sampling.samples, gen)
         return ModelOutput(mean=futures[:, 0], samples=futures[:, 1:])
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:

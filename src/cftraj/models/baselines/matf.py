@@ -23,8 +23,8 @@ agents' futures jointly), and an MLP to one logit per row; it scores the focal r
 Training alternates the steps of :func:`cftraj.train.adversarial.adversarial_step`
 with MATF's generator loss, the L2 error of a sample plus the adversarial loss
 (``k: 1``: the variety loss of one sample is its L2 error).  In eval mode ``forward``
-returns ``eval_samples`` samples per row and ``mean`` = sample 0, its noise seeded by
-``eval_seed`` and the batch's first window.
+returns the sampling config's ``samples`` samples per row and ``mean`` = sample 0, its
+noise seeded by its ``seed`` and the batch's first window.
 """
 
 from __future__ import annotations
@@ -72,13 +72,11 @@ class MATFConfig(FrameConfig, AugmentConfig):
         tensor_cell: side of a cell, metres (``None``: the dataset grid's cell size).
         disc_dim: the discriminator's encoder size.
         k: samples per row in the generator's L2 (variety) loss; 1 is MATF's L2 loss.
-        eval_samples: samples per row returned in eval mode (K).
         l2_weight, adv_weight: weights of the L2 and adversarial losses.
         d_steps, g_steps: discriminator and generator steps per batch.
         d_lr_scale: discriminator learning rate = trainer lr x this.
         g_clip: max gradient norm of the generator (0: no clipping).
         real_label: target of real tracks for the discriminator.
-        eval_seed: seed of the evaluation noise.
         residual, frame, pos_scale, augment_rotation, augment_mirror, augment_speed: the
             shared ones.
     """
@@ -93,7 +91,6 @@ class MATFConfig(FrameConfig, AugmentConfig):
     tensor_cell: float | None = None
     disc_dim: int = 32
     k: int = 1
-    eval_samples: int = 20
     l2_weight: float = 1.0
     adv_weight: float = 1.0
     d_steps: int = 1
@@ -101,7 +98,6 @@ class MATFConfig(FrameConfig, AugmentConfig):
     d_lr_scale: float = 1.0
     g_clip: float = 1.5
     real_label: float = 0.9
-    eval_seed: int = 0
 
     def __post_init__(self) -> None:
         super().__post_init__()

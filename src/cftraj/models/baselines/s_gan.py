@@ -13,10 +13,10 @@ stops learning: dead units give it no gradient).
 Training alternates ``d_steps`` discriminator and ``g_steps`` generator Adam steps per
 batch (:func:`cftraj.train.adversarial.adversarial_step`); the generator minimises the
 adversarial loss plus the variety loss (:func:`cftraj.losses.variety_loss`, the L2
-error of the best of ``k`` samples, per agent).  In eval mode ``forward`` returns
-``eval_samples`` samples per row and ``mean`` = sample 0 (a random sample, for the
-point metrics); the noise then comes from a generator seeded by ``eval_seed`` and the
-batch's first window, so evaluation is reproducible.
+error of the best of ``k`` samples, per agent).  In eval mode ``forward`` returns the
+sampling config's ``samples`` samples per row and ``mean`` = sample 0 (a random sample,
+for the point metrics); the noise then comes from a generator seeded by its ``seed``
+and the batch's first window, so evaluation is reproducible.
 
 It is not a :class:`~cftraj.models.social.SocialLSTM` subclass: its decoder is
 autoregressive over displacements and driven by noise rather than a Gaussian head over
@@ -27,7 +27,7 @@ augmentations and pool-net pooling from :mod:`cftraj.models.components`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from torch import Tensor, nn
@@ -50,6 +50,7 @@ from cftraj.models.learned import (
     ModelOutput,
     check_adversarial_config,
 )
+from cftraj.sampling import SamplingSupport
 
 __all__ = [
     "SGAN",
@@ -69,8 +70,9 @@ class SGANConfig(FrameConfig, AugmentConfig):
         decoder_dim: generator decoder LSTM size (its initial hidden state holds the
             noise).
         noise_dim: Gaussian noise entries.
-        noise_mix: ``agent`` (independent noise per row) or ``window`` (one draw per
-            window, shared by its rows).
+        noise_mix: in training, ``agent`` (independent noise per row) or ``window``
+            (one draw per window, shared by its rows); at prediction the sampling
+            config's ``coupling`` says (which follows ``noise_mix`` unless set).
         pooling: ``pool-net`` (the paper's S-GAN-P) or ``none`` (S-GAN without
             pooling).
         pool_hidden_dim: pool-net MLP hidden width (512 in Social-GAN).
@@ -78,23 +80,16 @@ class SGANConfig(FrameConfig, AugmentConfig):
         mlp_dim: hidden width of the context MLP and the discriminator's classifier.
         disc_dim: discriminator encoder LSTM size.
         k: samples per row in the variety loss (best of k).
-        eval_samples: samples per row returned in eval mode (K).
         l2_weight, adv_weight: weights of the variety and adversarial losses.
         d_steps, g_steps: discriminator and generator steps per batch.
         d_lr_scale: discriminator learning rate = trainer lr x this.
         g_clip: max gradient norm of the generator (0: no clipping).
         real_label: target of real tracks for the discriminator (one-sided label
             smoothing).
-        eval_seed: seed of the evaluation noise.
-        joint_select: at prediction, the point prediction is the window's joint sample
-            (sample ``k`` of all its agents) in which the fewest agents collide, the
-            first such sample on ties, instead of sample 0
-            (:func:`~cftraj.models.components.choose_joint`; all samples are equally
-            likely, so only the collisions count).
         residual: generated tracks are offsets from the constant-velocity extrapolation
-            (:class:`~cftraj.models.components.FrameConfig`); ``false``, the default,
-            is the original.  ``frame`` (``scene`` is the original), ``pos_scale`` and
-            the augmentations are the shared ones.
+            (:class:`~cftraj.models.components.FrameConfig`, the default, as in the
+            packaged configuration); ``false`` is the original.  ``frame`` (``scene``
+            is the original), ``pos_scale`` and the augmentations are the shared ones.
     """
 
     embed_dim: int = 16
@@ -108,7 +103,6 @@ class SGANConfig(FrameConfig, AugmentConfig):
     mlp_dim: int = 64
     disc_dim: int = 64
     k: int = 20
-    eval_samples: int = 20
     l2_weight: float = 1.0
     adv_weight: float = 1.0
     d_steps: int = 2
@@ -116,9 +110,7 @@ class SGANConfig(FrameConfig, AugmentConfig):
     d_lr_scale: float = 1.0
     g_clip: float = 1.5
     real_label: float = 0.9
-    eval_seed: int = 0
-    joint_select: bool = False
-    residual: bool = False
+    residual: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -172,6 +164,17 @@ class SGAN(FramedModel, AdversarialPredictor):
 
     Config = SGANConfig
     config: SGANConfig
+    sampling_support = SamplingSupport(
+        frozenset({"samples", "seed", "coupling", "joint_samples"}),
+        "s-gan draws its noise from its own prior; of the draws' settings only the "
+        "coupling (its noise_mix) applies",
+        min_samples=1,
+    )
+
+    @classmethod
+    def sampling_defaults(cls, config: SGANConfig) -> dict[str, Any]:
+        """Its samples share noise within a window as its training did."""
+        return {"coupling": config.noise_mix}
 
     def __init__(self, config: SGANConfig, context: ModelContext) -> None:
         super().__init__(config, context)
@@ -207,9 +210,11 @@ class SGAN(FramedModel, AdversarialPredictor):
 
     def noise(self, batch: SceneBatch, k: int, generator: torch.Generator | None) -> Tensor:
         """``(N, k, noise_dim)`` standard Gaussian noise (shared within a window if
-        ``noise_mix`` is ``window``)."""
+        ``noise_mix`` in training, the sampling config's ``coupling`` at prediction, is
+        ``window``)."""
         dev, dim = batch.hist.device, self.config.noise_dim
-        if self.config.noise_mix == "window":
+        mix = self.config.noise_mix if self.training else self.sampling.coupling
+        if mix == "window":
             z = torch.randn(batch.num_windows, k, dim, generator=generator, device=dev)
             return z[batch.window]
         return torch.randn(batch.num_rows, k, dim, generator=generator, device=dev)
@@ -239,8 +244,11 @@ class SGAN(FramedModel, AdversarialPredictor):
         return frame.points_to_scene(rel)
 
     def refine(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
-        """With ``joint_select``, the mean is the window's least-colliding joint sample."""
-        if not self.config.joint_select or out.samples is None:
+        """With the sampling config's ``joint_samples`` > 0, the mean is the window's joint
+        sample (sample ``k`` of all its agents) in which the fewest agents collide, the
+        first such on ties, instead of sample 0 (:func:`~cftraj.models.components.
+        choose_joint`; all samples are equally likely, so only the collisions count)."""
+        if self.sampling.joint_samples == 0 or out.samples is None:
             return out
         if self.context.collision is None:
             raise ValueError("joint selection needs the dataset's collision geometry")

@@ -19,10 +19,10 @@ is trained too: its ADE, times that weight, is added to the loss.  Without it no
 trains that decode directly: the decoder only ever sees posterior latents, and the
 prior's mean is pulled towards their average by the KL, which is not the latent of the
 best deterministic future (docs/baselines.md, "The VAE's mean").  In eval mode
-``forward`` decodes the prior mean for ``mean``/``gaussian`` and ``eval_samples``
-prior draws for ``samples`` (their means; the draws follow the family's
-``eval_draws``, ``eval_coupling`` and ``eval_spread``, applied to the latent's standard
-normal draws: :meth:`VAE.latent_draws`); it never reads the future, and neither
+``forward`` decodes the prior mean for ``mean``/``gaussian`` and the sampling config's
+``samples`` prior draws for ``samples`` (their means; the draws follow its ``draws``,
+``coupling`` and ``spread``, applied to the latent's standard normal draws:
+:meth:`VAE.latent_draws`); it never reads the future, and neither
 does the validation loss, which is the reconstruction loss of that prediction.
 
 Checkpoints and early stopping follow the validation ADE of the prior-mean prediction,
@@ -55,6 +55,7 @@ from cftraj.models.components import (
 )
 from cftraj.models.learned import ModelContext, ModelOutput
 from cftraj.models.social import SocialLSTM, SocialLSTMConfig
+from cftraj.sampling import SamplingConfig, SamplingSupport
 
 __all__ = ["VAE", "VAEConfig"]
 
@@ -72,8 +73,6 @@ class VAEConfig(SocialLSTMConfig):
         prior: ``learned`` (``p(z | context)``) or ``standard`` (``N(0, I)``).
         beta: weight of the KL term.
         recon: ``nll`` (bivariate Gaussian NLL) or ``l2`` (squared error of the means).
-        eval_samples: samples per row returned in eval mode (K).
-        eval_seed: seed of the evaluation draws.
         prior_ade_weight: weight of the ADE of the prior-mean decode (the evaluated
             mean) in the training loss; 0 leaves it out.
     """
@@ -83,14 +82,12 @@ class VAEConfig(SocialLSTMConfig):
     prior: Literal["learned", "standard"] = "learned"
     beta: float = 1.0
     recon: Literal["nll", "l2"] = "nll"
-    eval_samples: int = 20
-    eval_seed: int = 0
     prior_ade_weight: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.z_dim < 1 or self.future_dim < 1 or self.eval_samples < 1 or self.beta < 0:
-            raise ValueError("z_dim, future_dim, eval_samples must be >= 1 and beta >= 0")
+        if self.z_dim < 1 or self.future_dim < 1 or self.beta < 0:
+            raise ValueError("z_dim and future_dim must be >= 1 and beta >= 0")
         if self.prior_ade_weight < 0:
             raise ValueError(f"prior_ade_weight must be >= 0, got {self.prior_ade_weight}")
 
@@ -108,6 +105,13 @@ class VAE(SocialLSTM):
     config: VAEConfig
     #: See the module docstring: the prior-mean NLL is no measure of progress.
     monitor = "ade"
+    #: Its samples are decodes of prior draws: their shape and mean are the decoder's.
+    sampling = SamplingConfig(samples=20)
+    sampling_support = SamplingSupport(
+        frozenset(SocialLSTM.sampling_support.options - {"shape", "mean"}),
+        "vae samples its latent, not its Gaussians",
+        min_samples=1,
+    )
 
     def __init__(self, config: VAEConfig, context: ModelContext) -> None:
         super().__init__(config, context)
@@ -164,7 +168,7 @@ class VAE(SocialLSTM):
             return ModelOutput(mean=gaussian[..., :2], gaussian=gaussian, aux=aux)
         gen = torch.Generator(device=context.device)
         first = int(batch.window_index[0]) if batch.num_windows else 0
-        gen.manual_seed(self.config.eval_seed * 1_000_003 + first)
+        gen.manual_seed(self.sampling.seed * 1_000_003 + first)
         eps = self.latent_draws(batch, gen).to(mu_p)
         z = torch.cat([mu_p[:, None], mu_p[:, None] + var_p.sqrt()[:, None] * eps], 1)
         decoded = self.decode_z(batch, context, z)  # (N, 1 + K, F, 5)
@@ -175,16 +179,16 @@ class VAE(SocialLSTM):
 
     def latent_draws(self, batch: SceneBatch, gen: torch.Generator) -> Tensor:
         """The ``(N, K, z_dim)`` standard normal draws of the evaluation samples' latents
-        under ``eval_draws``, ``eval_coupling`` (``window``: a window's agents share each
-        draw, so joint sample ``k`` puts every agent at the same quantile of its prior)
-        and ``eval_spread`` (a factor on the draws)."""
-        cfg = self.config
-        window = cfg.eval_coupling == "window"
+        under the sampling config's ``draws``, ``coupling`` (``window``: a window's agents
+        share each draw, so joint sample ``k`` puts every agent at the same quantile of
+        its prior) and ``spread`` (a factor on the draws)."""
+        sc = self.sampling
+        window = sc.coupling == "window"
         n = batch.num_windows if window else batch.num_rows
-        eps = normal_draws(n, cfg.eval_samples, gen, cfg.eval_draws, gen.device, dim=cfg.z_dim)
+        eps = normal_draws(n, sc.samples, gen, sc.draws, gen.device, dim=self.config.z_dim)
         if window:
             eps = eps[batch.window]
-        return eps * cfg.eval_spread
+        return eps * sc.spread
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         assert out.gaussian is not None and out.mean is not None

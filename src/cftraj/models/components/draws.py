@@ -20,7 +20,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from cftraj.sampling_options import COUPLINGS, DRAWS, Coupling, Draws
+from cftraj.sampling import COUPLINGS, DRAWS, Coupling, Draws
 
 __all__ = ["COUPLINGS", "DRAWS", "Coupling", "Draws", "normal_draws"]
 

@@ -1,0 +1,174 @@
+"""The sampling config beside the predictor: validated, set by replacement, refused by
+name where a predictor does not read a setting, and mapped from the model-config keys
+it once was."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cftraj.config import ConfigError
+from cftraj.data.grid import GridSpec
+from cftraj.data.registry import CollisionGeometry, DatasetInfo
+from cftraj.data.windows import WindowSpec
+from cftraj.models import build_model, create_predictor, load_predictor
+from cftraj.models.learned import ModelContext
+from cftraj.sampling import SamplingConfig, split_old_keys, update
+from cftraj.train.run import effective_config
+
+CTX = ModelContext(
+    WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0), collision=CollisionGeometry()
+)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"samples": -1}, "samples and joint_samples must be >= 0"),
+        ({"joint_samples": -2}, "samples and joint_samples must be >= 0"),
+        ({"spread": 0.0}, "spread must be > 0"),
+        ({"joint_spread": 0.0}, "joint_spread must be > 0"),
+        ({"joint_collision_weight": -1.0}, "joint_collision_weight >= 0"),
+        ({"coupling": "scene"}, "coupling must be agent or window"),
+        ({"draws": "halton"}, "draws must be iid or sobol"),
+        ({"shape": "curved"}, "shape must be gaussian or polar or polar-window"),
+        ({"mean": "median"}, "mean must be selected or network"),
+    ],
+)
+def test_a_bad_setting_is_refused_when_it_is_made(changes: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        SamplingConfig(**changes)
+    model = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    with pytest.raises(ValueError, match=message):
+        update(model, **changes)
+    assert model.sampling == SamplingConfig()  # unchanged by the refused replacement
+
+
+def test_update_replaces_the_config_and_leaves_the_class_default() -> None:
+    a = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    b = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    old = a.sampling
+    new = update(a, samples=5, coupling="window")
+    assert a.sampling is new and new == SamplingConfig(samples=5, coupling="window")
+    assert old == SamplingConfig() and b.sampling == SamplingConfig()
+    with pytest.raises(TypeError):
+        update(a, sampels=3)  # a typo is no setting
+
+
+def test_settings_a_predictor_does_not_read_are_refused_by_name() -> None:
+    with pytest.raises(ConfigError, match="sample vae: sample.shape set for vae.*latent"):
+        build_model("vae", {"hidden_dim": 8}, CTX, {"shape": "polar"})
+    with pytest.raises(ConfigError, match="sample.samples must be at least 1 for s-gan"):
+        build_model("s-gan", {"pool_hidden_dim": 8}, CTX, {"samples": 0})
+    with pytest.raises(ConfigError, match="sample mfp: sample.samples set for mfp"):
+        build_model("mfp", {"encoder_dim": 8, "decoder_dim": 8}, CTX, {"samples": 3})
+    with pytest.raises(ConfigError, match="sample teacher: teacher predicts no trajectories"):
+        build_model("teacher", {}, CTX, {"samples": 3})
+    with pytest.raises(ConfigError, match="sample v-lstm: unknown key 'sampels'"):
+        build_model("v-lstm", {"hidden_dim": 8}, CTX, {"sampels": 3})
+    with pytest.raises(ValueError, match="sample.draws set for cv, which does not read it"):
+        update(create_predictor("cv"), draws="sobol")
+    # The class defaults hold whatever the settings: an s-gan samples 20 by default.
+    assert build_model("s-gan", {"pool_hidden_dim": 8}, CTX).sampling.samples == 20
+
+
+def test_old_model_config_keys_map_to_the_sampling_config() -> None:
+    old = {
+        "hidden_dim": 8,
+        "eval_samples": 4,
+        "eval_spread": 0.5,
+        "eval_coupling": "window",
+        "eval_draws": "sobol",
+        "eval_shape": "polar",
+        "eval_mean": "network",
+        "joint_seed": 3,
+        "joint_samples": 6,
+        "joint_collision_weight": 2.0,
+        "joint_spread": 0.25,
+    }
+    model, sample = split_old_keys(old)
+    assert model == {"hidden_dim": 8}
+    assert SamplingConfig(**sample) == SamplingConfig(4, 0.5, "window", "sobol", "polar",
+                                                      "network", 3, 6, 2.0, 0.25)  # fmt: skip
+    assert build_model("v-lstm", old, CTX).sampling == SamplingConfig(**sample)
+    # The VAE drew with eval_seed, S-GAN selected with joint_select.
+    assert split_old_keys({"eval_seed": 7, "joint_seed": 0})[1] == {"seed": 7}
+    assert split_old_keys({"joint_select": True, "noise_mix": "window"}) == (
+        {"noise_mix": "window"},
+        {"joint_samples": 1},
+    )
+    # S-GAN's sample coupling follows its training noise unless set.
+    gan = build_model("s-gan", {"pool_hidden_dim": 8, "noise_mix": "window"}, CTX)
+    assert gan.sampling.coupling == "window"
+    gan = build_model("s-gan", {"pool_hidden_dim": 8, "noise_mix": "window"}, CTX,
+                      {"coupling": "agent"})  # fmt: skip
+    assert gan.sampling.coupling == "agent"
+
+
+def test_the_yaml_sample_section_and_old_keys_in_files_and_overrides(tmp_path: Path) -> None:
+    cfg = effective_config("cf-lstm")
+    assert cfg["sample"] == {
+        "joint_samples": 20,
+        "joint_collision_weight": 2.0,
+        "joint_spread": 0.25,
+        "samples": 20,
+    }
+    assert not set(cfg["model"]) & {"joint_samples", "eval_samples"}
+    user = tmp_path / "user.yaml"
+    user.write_text(yaml.safe_dump({"model": {"eval_samples": 5, "joint_spread": 0.5}}))
+    cfg = effective_config("cf-lstm", user, {"model": {"joint_samples": 0}})
+    assert cfg["sample"] == {
+        "joint_samples": 0,
+        "joint_collision_weight": 2.0,
+        "joint_spread": 0.5,
+        "samples": 5,
+    }
+    cfg = effective_config("cf-lstm", None, {"sample": {"samples": 3}})
+    assert cfg["sample"]["samples"] == 3
+    with pytest.raises(ConfigError, match="keys start with model., sample. or train."):
+        effective_config("cf-lstm", None, {"samples": 3})
+
+
+def test_a_saved_model_holds_its_sampling_and_reloads_it(
+    tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    from cftraj.models.learned import save_model
+
+    model = build_model("v-lstm", {"hidden_dim": 8}, CTX, {"samples": 3, "draws": "sobol"})
+    save_model(model, tmp_path / "run")
+    meta = json.loads((tmp_path / "run" / "model.json").read_text())
+    assert meta["sampling"]["samples"] == 3 and "eval_samples" not in meta["config"]
+    assert load_predictor(tmp_path / "run").sampling == model.sampling
+    # A model.json of the time before: its sampling in the config, under the old names.
+    del meta["sampling"]
+    meta["config"] |= {"eval_samples": 3, "eval_draws": "sobol"}
+    (tmp_path / "run" / "model.json").write_text(json.dumps(meta))
+    assert load_predictor(tmp_path / "run").sampling == model.sampling
+    meta["sampling"] = {"samples": "many"}
+    (tmp_path / "run" / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ConfigError, match="model.json sampling.samples: expected an integer"):
+        load_predictor(tmp_path / "run")
+
+
+def test_an_old_run_folder_resumes_with_its_sampling_mapped(
+    tmp_path: Path, toy_dataset: DatasetInfo
+) -> None:
+    """A config.yaml written before the sample section compares equal to the same run
+    described today (so a resume is not refused as another run's)."""
+    from cftraj.train.run import _with_resolved_paths
+
+    today = {
+        "model": "cs-lstm",
+        "data_dir": str(tmp_path),
+        "model_config": {"hidden_dim": 16},
+        "sample": {"samples": 2, "joint_samples": 3},
+        "train": {"max_steps": 2},
+    }
+    before = {
+        **{k: v for k, v in today.items() if k != "sample"},
+        "model_config": {"hidden_dim": 16, "eval_samples": 2, "joint_samples": 3},
+    }
+    assert _with_resolved_paths(before) == _with_resolved_paths(today)
