@@ -31,8 +31,8 @@ from pathlib import Path
 from cftraj.config import parse_overrides
 from cftraj.errors import CftrajError
 from cftraj.io import atomic_path, folder_lock, write_json_atomic
+from cftraj.train.config import parse_duration
 from cftraj.train.logs import read_curves
-from cftraj.train.run import parse_duration
 from cftraj.train.schedule import last_third_improvement
 
 #: The teacher first: CF-LSTM trains against it.

@@ -24,7 +24,7 @@ from cftraj.data.scene import scene_from_table
 from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext
-from cftraj.train.run import default_config
+from cftraj.train.config import default_config
 
 GRID = GridSpec.metric(13, 5, 4.6)
 

@@ -25,7 +25,7 @@ from cftraj.data.registry import get_dataset
 from cftraj.models import build_model
 from cftraj.models.components import cv_offsets
 from cftraj.models.learned import LearnedPredictor, ModelContext
-from cftraj.train.run import safe_load_checkpoint
+from cftraj.train.common import safe_load_checkpoint
 
 
 def best_model(run: Path) -> tuple[LearnedPredictor, int]:

@@ -54,7 +54,7 @@ from cftraj.data.windows import WindowSet, WindowSpec
 from cftraj.models import build_model
 from cftraj.models.learned import LearnedModel, ModelContext
 from cftraj.train.adversarial import adversarial_optimizers, adversarial_step
-from cftraj.train.run import default_config
+from cftraj.train.config import default_config
 
 #: NGSIM at 5 Hz: 3 s observed (16 points with the current one), 5 s predicted.
 SPEC = WindowSpec(dt=0.2, n_hist=16, n_fut=25, min_focal=0)

@@ -91,7 +91,7 @@ from cftraj.data.registry import get_dataset
 from cftraj.models import build_model
 from cftraj.models.learned import ModelContext
 from cftraj.train.module import LitModel, WindowDataModule
-from cftraj.train.run import default_config
+from cftraj.train.config import default_config
 mode, data, batches, warmup = sys.argv[1], sys.argv[2], int(sys.argv[4]), int(sys.argv[5])
 logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
 warnings.filterwarnings("ignore")

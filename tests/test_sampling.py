@@ -17,7 +17,7 @@ from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model, create_predictor, load_predictor
 from cftraj.models.learned import ModelContext
 from cftraj.sampling import SamplingConfig, split_old_keys, update
-from cftraj.train.run import effective_config
+from cftraj.train.config import effective_config
 
 CTX = ModelContext(
     WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0), collision=CollisionGeometry()
@@ -158,7 +158,7 @@ def test_an_old_run_folder_resumes_with_its_sampling_mapped(
 ) -> None:
     """A config.yaml written before the sample section compares equal to the same run
     described today (so a resume is not refused as another run's)."""
-    from cftraj.train.run import _with_resolved_paths
+    from cftraj.train.folder import as_today
 
     today = {
         "model": "cs-lstm",
@@ -171,4 +171,4 @@ def test_an_old_run_folder_resumes_with_its_sampling_mapped(
         **{k: v for k, v in today.items() if k != "sample"},
         "model_config": {"hidden_dim": 16, "eval_samples": 2, "joint_samples": 3},
     }
-    assert _with_resolved_paths(before) == _with_resolved_paths(today)
+    assert as_today(before) == as_today(today)

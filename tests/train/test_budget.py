@@ -13,7 +13,8 @@ import torch
 from cftraj.config import ConfigError
 from cftraj.data.registry import DatasetInfo
 from cftraj.models import load_predictor
-from cftraj.train.run import effective_config, parse_duration, train
+from cftraj.train.config import effective_config, parse_duration
+from cftraj.train.run import train
 from cftraj.train.schedule import (
     PlateauDecay,
     cosine_factor,
@@ -228,14 +229,15 @@ def test_ema_weights_are_validated_and_exported(tmp_path: Path, toy_dataset: Dat
         for a, b in zip(plain.state_dict().values(), averaged.state_dict().values(), strict=True)
     ]
     assert min(diffs) > 0
-    from cftraj.train.run import safe_load_checkpoint
+    from cftraj.train.common import safe_load_checkpoint
 
     ckpt = safe_load_checkpoint(ema / "checkpoints" / "last.ckpt")
     assert "current_model_state" in ckpt and "averaging_state" in ckpt
 
 
 def test_the_step_budget_is_the_tighter_of_steps_and_epochs() -> None:
-    from cftraj.train.run import TrainConfig, step_budget
+    from cftraj.train.config import TrainConfig
+    from cftraj.train.schedule import step_budget
 
     assert step_budget(TrainConfig(max_epochs=3, batch_size=10), 95) == 30
     assert step_budget(TrainConfig(max_epochs=3, max_steps=7, batch_size=10), 95) == 7
@@ -260,7 +262,7 @@ def test_the_weight_average_warms_up() -> None:
 
 def test_max_time_takes_seconds_from_a_config_file() -> None:
     from cftraj.config import from_dict
-    from cftraj.train.run import TrainConfig
+    from cftraj.train.config import TrainConfig
 
     assert from_dict(TrainConfig, {"max_time": 2400}).max_time_s == 2400.0
     assert from_dict(TrainConfig, {"max_time": "00:00:40:00"}).max_time_s == 2400.0

@@ -12,8 +12,8 @@ import pytest
 
 from cftraj.data.registry import DatasetInfo
 from cftraj.models import load_model
+from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.module import EpochSeededSampler, LitModel, ShardSampler, WindowDataModule
-from cftraj.train.run import safe_load_checkpoint
 from tests._logs import metric_rows
 
 LAUNCH = Path(__file__).with_name("_ddp_launch.py")

@@ -15,7 +15,8 @@ from cftraj.data.registry import DatasetInfo
 from cftraj.errors import CftrajError
 from cftraj.evaluate import evaluate_windows
 from cftraj.models import build_model, load_predictor
-from cftraj.train.run import effective_config, train
+from cftraj.train.config import effective_config
+from cftraj.train.run import train
 from tests._logs import val_losses
 from tests._trainer import with_callback
 
@@ -107,8 +108,8 @@ def test_last_checkpoint_is_the_last_epoch(tmp_path: Path, toy_dataset: DatasetI
     """A run resumes from its last epoch even when that epoch was not its best one."""
     from unittest import mock
 
+    from cftraj.train.common import safe_load_checkpoint
     from cftraj.train.module import LitModel
-    from cftraj.train.run import safe_load_checkpoint
 
     def rising(self, batch, batch_idx):  # noqa: ANN001, ANN202
         self.log("val_loss", float(self.current_epoch), batch_size=1)  # epoch 0 is best

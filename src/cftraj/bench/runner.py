@@ -158,7 +158,7 @@ class Benchmark:
 
     # -- run --------------------------------------------------------------------------
     def run(self, progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-        from cftraj.train.run import RUN_DIR_BYTES
+        from cftraj.train.folder import RUN_DIR_BYTES
 
         plan = self.units()
         todo = [u for u in plan if not self.unit_path(u[0], u[1], u[3]).is_file()]

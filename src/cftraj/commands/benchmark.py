@@ -138,7 +138,7 @@ def _ablations(text: str, known):  # noqa: ANN001, ANN202
     from cftraj.config import from_dict, merge, parse_overrides
     from cftraj.errors import CftrajError
     from cftraj.models import model_class
-    from cftraj.train.run import default_config
+    from cftraj.train.config import default_config
 
     if text == "all":
         return known

@@ -10,7 +10,7 @@ rounds the policy's mean rollouts are scored on validation windows (ADE, metres)
 weights with the best score are kept, and ``checkpoints/last.pt`` is written: running
 the same command again resumes from it.  The run folder::
 
-    config.yaml, run.json       as for every model (cftraj.train.run)
+    config.yaml, run.json       as for every model (cftraj.train.folder)
     checkpoints/last.pt         networks, optimisers, counters and RNG states: plain
                                 tensors and numbers, loaded with weights_only=True
     logs/version_N/metrics.csv  per round: disc_loss, disc_acc, policy_loss (minus the
@@ -33,21 +33,21 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from cftraj.data.batch import collate_windows
-from cftraj.data.registry import DatasetInfo
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import build_model
 from cftraj.models.baselines.gail import GAILPredictor, require_rl
-from cftraj.models.learned import WEIGHTS_FILE, ModelContext, save_model
+from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, ModelContext, save_model
 from cftraj.progress import progress_bar
 from cftraj.provenance import fingerprint, versions
 from cftraj.train.common import safe_load_checkpoint
+from cftraj.train.folder import write_config
+from cftraj.train.job import TrainJob
 
-__all__ = ["GAILSession", "train_gail", "validation_ade"]
+__all__ = ["GAILSession", "GAILTrainer", "train_gail", "validation_ade"]
 
 
 def validation_ade(model: GAILPredictor, ws: WindowSet, windows: np.ndarray) -> float:
@@ -241,136 +241,167 @@ def _recurrent_gail() -> type:
     return RecurrentGAIL
 
 
-def train_gail(
-    model_name: str,
-    info: DatasetInfo,
-    data_dir: str | Path,
-    out: Path,
-    split: str,
-    run_cfg: dict[str, Any],
-    tc: Any,
-    progress: bool = True,
-) -> Path:
-    """Train a GAIL model into run folder ``out`` (module docstring); resumes from
-    ``checkpoints/last.pt`` when the folder holds one.  ``run_cfg`` and ``tc`` are the
-    checked run configuration and :class:`~cftraj.train.run.TrainConfig` of
-    :func:`cftraj.train.run.train`, which calls this."""
+class GAILTrainer:
+    """Trains the GAIL policies (GAIL-GRU, PS-GAIL) by imitation in the environment."""
+
+    def takes(self, model: type[LearnedModel]) -> bool:
+        return issubclass(model, GAILPredictor)
+
+    def train(self, job: TrainJob) -> Path:
+        return train_gail(job)
+
+
+#: The columns of a round's row in ``metrics.csv``.
+LOG_FIELDS = (
+    "step",
+    "time_s",
+    "disc_loss",
+    "disc_acc",
+    "policy_loss",
+    "collision_rate",
+    "offroad_rate",
+    "val_ade",
+    "val_time_s",
+)
+
+
+class _Best:
+    """The best validated weights so far and when they were taken, and the run's clock
+    (what ``checkpoints/last.pt`` carries beside the session's state)."""
+
+    def __init__(self, elapsed: float = 0.0) -> None:
+        self.ade, self.round, self.model = math.inf, None, None
+        self.began = time.perf_counter() - elapsed
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.began
+
+    def offer(self, ade: float, rounds: int, model: GAILPredictor) -> None:
+        if ade < self.ade:
+            state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            self.ade, self.round, self.model = ade, rounds, state
+
+
+def train_gail(job: TrainJob) -> Path:
+    """Train a GAIL model into run folder ``job.out`` (module docstring); resumes from
+    ``checkpoints/last.pt`` when the folder holds one.  :func:`cftraj.train.run.train`
+    checks the job and hands it to :class:`GAILTrainer`."""
+    tc, out = job.train, job.out
     if tc.max_steps < 1:
         raise CftrajError(
-            f"{model_name} trains for train.max_steps rounds (--max-steps N); it is unset"
+            f"{job.model} trains for train.max_steps rounds (--max-steps N); it is unset"
         )
     torch.manual_seed(tc.seed)
-    data_dir = Path(data_dir)
-    train_ws = info.load(data_dir, split, "train")
-    val_ws = info.load(data_dir, split, "val")
+    train_ws = job.info.load(job.data_dir, job.split, "train")
+    val_ws = job.info.load(job.data_dir, job.split, "val")
     if train_ws.num_windows == 0 or val_ws.num_windows == 0:
-        raise CftrajError(f"{info.name}/{split}: no training or validation windows in {data_dir}")
-    context = ModelContext.of(info, train_ws)
-    model = build_model(model_name, run_cfg["model_config"], context, run_cfg["sample"])
+        raise CftrajError(
+            f"{job.info.name}/{job.split}: no training or validation windows in {job.data_dir}"
+        )
+    context = ModelContext.of(job.info, train_ws)
+    model = build_model(job.model, job.run_cfg["model_config"], context, job.run_cfg["sample"])
     assert isinstance(model, GAILPredictor)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "config.yaml") as tmp:
-        tmp.write_text(yaml.safe_dump(run_cfg, sort_keys=False))
+    write_config(out, job.run_cfg)
     session = GAILSession(model, train_ws, tc.seed, out / "logs" / "imitation")
     rng = np.random.default_rng(tc.seed)
-    val_windows = np.sort(
-        rng.choice(
-            val_ws.num_windows, min(model.config.val_windows, val_ws.num_windows), replace=False
-        )
-    )
+    n_val = min(model.config.val_windows, val_ws.num_windows)
+    val_windows = np.sort(rng.choice(val_ws.num_windows, n_val, replace=False))
     ckpt = out / "checkpoints" / "last.pt"
-    best: dict[str, Any] = {"ade": math.inf, "round": None, "model": None}
-    elapsed = 0.0
-    if ckpt.is_file():
-        saved = safe_load_checkpoint(ckpt)
-        try:
-            session.load_state(saved["state_dict"])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise CftrajError(
-                f"{ckpt}: not a checkpoint of this {model_name} run ({type(exc).__name__}: "
-                f"{str(exc).splitlines()[0]}); use a new --out or delete the folder"
-            ) from None
-        best = {
-            "ade": float(saved["best_ade"]),
-            "round": saved["best_round"],
-            "model": saved["best_model"],
-        }
-        elapsed = float(saved["elapsed"])
-    logs = out / "logs"
-    versions_done = [int(p.name[8:]) for p in logs.glob("version_*") if p.name[8:].isdigit()]
-    log_dir = logs / f"version_{max(versions_done, default=-1) + 1}"
-    log_dir.mkdir(parents=True, exist_ok=True)
-    fields = [
-        "step",
-        "time_s",
-        "disc_loss",
-        "disc_acc",
-        "policy_loss",
-        "collision_rate",
-        "offroad_rate",
-        "val_ade",
-        "val_time_s",
-    ]
-    every = tc.val_every_steps or max(tc.max_steps // 10, 1)
-    max_time = tc.max_time_s
-    began = time.perf_counter() - elapsed
-
-    def save() -> None:
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
-        data = {
-            "state_dict": session.state(),
-            "best_ade": best["ade"],
-            "best_round": best["round"],
-            "best_model": best["model"],
-            "elapsed": time.perf_counter() - began,
-        }
-        with atomic_path(ckpt) as tmp:
-            torch.save(data, tmp)
-
-    with open(log_dir / "metrics.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        with progress_bar(f"{model_name} rounds", tc.max_steps, progress) as advance:
-            advance(session.rounds)
-            while session.rounds < tc.max_steps:
-                if max_time is not None and time.perf_counter() - began >= max_time:
-                    break
-                row: dict[str, Any] = session.train_policy()
-                row.update(session.train_discriminator())
-                row["step"] = session.rounds - 1
-                row["time_s"] = round(time.perf_counter() - began, 2)
-                if session.rounds % every == 0 or session.rounds == tc.max_steps:
-                    ade = validation_ade(model, val_ws, val_windows)
-                    row["val_ade"], row["val_time_s"] = ade, row["time_s"]
-                    if ade < best["ade"]:
-                        best = {
-                            "ade": ade,
-                            "round": session.rounds,
-                            "model": {k: v.detach().clone() for k, v in model.state_dict().items()},
-                        }
-                    save()
-                writer.writerow(row)
-                fh.flush()
-                advance(1)
-    if best["model"] is None:  # stopped by the clock before a validation
-        ade = validation_ade(model, val_ws, val_windows)
-        best = {"ade": ade, "round": session.rounds, "model": model.state_dict()}
-    save()
-    model.load_state_dict(best["model"])
+    best = _resume(session, ckpt, job.model)
+    _rounds(job, session, best, val_ws, val_windows, ckpt)
+    if best.model is None:  # stopped by the clock before a validation
+        best.offer(validation_ade(model, val_ws, val_windows), session.rounds, model)
+    _save(session, best, ckpt)
+    model.load_state_dict(best.model)
     meta = {
         "versions": versions(),
         "seed": tc.seed,
         "data_fingerprint": fingerprint(train_ws, val_ws),
         "monitor": "val_ade",
-        "best_val_loss": float(best["ade"]),
+        "best_val_loss": float(best.ade),
         "epochs": 0,
         "steps": int(session.rounds),
-        "best_step": best["round"],
+        "best_step": best.round,
         "env_steps": int(session.algo.num_timesteps),
         "demonstrations": {"transitions": len(session.demos.obs), **session.demos.events},
-        "train_seconds": round(time.perf_counter() - began, 1),
+        "train_seconds": round(best.elapsed(), 1),
     }
-    write_json_atomic(out / "run.json", {"config": run_cfg, **meta})
+    write_json_atomic(out / "run.json", {"config": job.run_cfg, **meta})
     save_model(model, out, extra={"run": meta})
     assert (out / WEIGHTS_FILE).is_file()
     return out
+
+
+def _resume(session: GAILSession, ckpt: Path, model: str) -> _Best:
+    """The session restored from ``ckpt`` where it exists, and the best so far."""
+    if not ckpt.is_file():
+        return _Best()
+    saved = safe_load_checkpoint(ckpt)
+    try:
+        session.load_state(saved["state_dict"])
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise CftrajError(
+            f"{ckpt}: not a checkpoint of this {model} run ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0]}); use a new --out or delete the folder"
+        ) from None
+    best = _Best(float(saved["elapsed"]))
+    best.ade, best.round, best.model = (
+        float(saved["best_ade"]),
+        saved["best_round"],
+        saved["best_model"],
+    )
+    return best
+
+
+def _save(session: GAILSession, best: _Best, ckpt: Path) -> None:
+    """``checkpoints/last.pt``: the session's state, the best so far, the clock."""
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    data = {
+        "state_dict": session.state(),
+        "best_ade": best.ade,
+        "best_round": best.round,
+        "best_model": best.model,
+        "elapsed": best.elapsed(),
+    }
+    with atomic_path(ckpt) as tmp:
+        torch.save(data, tmp)
+
+
+def _rounds(
+    job: TrainJob,
+    session: GAILSession,
+    best: _Best,
+    val_ws: WindowSet,
+    val_windows: np.ndarray,
+    ckpt: Path,
+) -> None:
+    """Train rounds until the step or time budget, validating (and checkpointing)
+    every ``val_every_steps`` rounds and at the last, one row per round into a new
+    ``logs/version_N/metrics.csv``."""
+    tc = job.train
+    logs = job.out / "logs"
+    versions_done = [int(p.name[8:]) for p in logs.glob("version_*") if p.name[8:].isdigit()]
+    log_dir = logs / f"version_{max(versions_done, default=-1) + 1}"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    every = tc.val_every_steps or max(tc.max_steps // 10, 1)
+    max_time = tc.max_time_s
+    with open(log_dir / "metrics.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=LOG_FIELDS)
+        writer.writeheader()
+        with progress_bar(f"{job.model} rounds", tc.max_steps, job.progress) as advance:
+            advance(session.rounds)
+            while session.rounds < tc.max_steps:
+                if max_time is not None and best.elapsed() >= max_time:
+                    break
+                row: dict[str, Any] = session.train_policy()
+                row.update(session.train_discriminator())
+                row["step"] = session.rounds - 1
+                row["time_s"] = round(best.elapsed(), 2)
+                if session.rounds % every == 0 or session.rounds == tc.max_steps:
+                    ade = validation_ade(session.model, val_ws, val_windows)
+                    row["val_ade"], row["val_time_s"] = ade, row["time_s"]
+                    best.offer(ade, session.rounds, session.model)
+                    _save(session, best, ckpt)
+                writer.writerow(row)
+                fh.flush()
+                advance(1)

@@ -1,4 +1,5 @@
-"""Learning-rate schedules, a plateau stopping rule and the wall clock of a run.
+"""Step budgets, learning-rate schedules, a plateau stopping rule and the wall clock of
+a run.
 
 A schedule is a factor on the configured learning rate, a function of the optimiser
 step: a linear warm-up, then a cosine decay to ``min_lr_ratio`` at the last step of the
@@ -12,11 +13,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import lightning.pytorch as pl
 import torch
 from torch import Tensor
+
+if TYPE_CHECKING:
+    from cftraj.train.config import TrainConfig
 
 __all__ = [
     "LastThirdStop",
@@ -26,11 +30,27 @@ __all__ = [
     "cosine_factor",
     "last_third_improvement",
     "lambda_schedule",
+    "step_budget",
     "warmed_ema",
     "warmup_factor",
 ]
 
 ScheduleKind = Literal["cosine", "plateau", "constant"]
+
+
+def step_budget(tc: TrainConfig, n_windows: int, world: int = 1) -> int:
+    """Optimiser steps the budget allows: the fewer of ``max_steps`` and ``max_epochs``
+    passes of ``n_windows`` shared out over ``world`` processes, in batches of
+    ``batch_size`` (``limit_train_batches`` as Lightning applies it: a fraction or a
+    count).  The time budget cannot be known in steps; the cosine ignores it."""
+    per_epoch = math.ceil((n_windows // world) / tc.batch_size)
+    limit = tc.limit_train_batches
+    if isinstance(limit, float) and limit <= 1.0:
+        per_epoch = int(per_epoch * limit)
+    else:
+        per_epoch = min(per_epoch, int(limit))
+    epochs = max(1, tc.max_epochs * per_epoch)
+    return epochs if tc.max_steps <= 0 else min(epochs, tc.max_steps)
 
 
 def warmup_factor(step: int, warmup_steps: int) -> float:

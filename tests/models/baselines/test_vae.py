@@ -15,7 +15,7 @@ from cftraj.models import build_model
 from cftraj.models.baselines.vae import VAE
 from cftraj.models.learned import ModelContext
 from cftraj.sampling import update
-from cftraj.train.run import safe_load_checkpoint
+from cftraj.train.common import safe_load_checkpoint
 from tests._logs import logged, val_losses
 from tests.models.baselines._helpers import (
     assert_ignores_the_future,

@@ -161,8 +161,6 @@ class GAILPredictor(LearnedPredictor):
         frozenset({"samples", "seed"}), "it rolls out sampled actions of its policy", min_samples=1
     )
     monitor = "ade"
-    #: Which trainer ``cftraj train`` hands the model to.
-    trainer: ClassVar[str] = "gail"
     #: Whether the policy drives all of a window's agents together (PS-GAIL).
     shared: ClassVar[bool] = False
 
