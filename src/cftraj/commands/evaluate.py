@@ -41,59 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=20,
         help="samples drawn by the models that sample, for best-of-K metrics (default 20)",
     )
-    p.add_argument(
-        "--sample-spread",
-        type=float,
-        default=None,
-        metavar="S",
-        help="scale the standard normal draws of the models that sample their Gaussians or "
-        "a latent (their config's eval_spread, default 1; cv-sampled: its fitted spreads)",
-    )
-    p.add_argument(
-        "--sample-coupling",
-        choices=COUPLINGS,
-        default=None,
-        help="samples drawn independently per agent, or shared by a window's agents (joint "
-        "sample k puts every agent at the same quantile; eval_coupling, cv-sampled's coupling)",
-    )
-    p.add_argument(
-        "--sample-draws",
-        choices=DRAWS,
-        default=None,
-        help="a row's standard normal draws independent, or a randomly shifted Sobol set "
-        "that covers the distribution evenly (each draw still exactly Gaussian; eval_draws)",
-    )
-    p.add_argument(
-        "--sample-shape",
-        choices=EVAL_SHAPES,
-        default=None,
-        help="the Gaussian models' samples as their Gaussians' (gaussian) or as the mean's "
-        "own motion turned and stretched by spreads read off them (polar), or so with one "
-        "angle and one speed spread per scene window (polar-window; eval_shape)",
-    )
-    p.add_argument(
-        "--sample-mean",
-        choices=EVAL_MEANS,
-        default=None,
-        help="draw those samples around the joint selection's choice (selected) or the "
-        "network's own mean (network; eval_mean)",
-    )
-    p.add_argument(
-        "--joint-spread",
-        type=float,
-        default=None,
-        metavar="S",
-        help="the test-time joint selection's candidate spread, for a model that has one "
-        "(its config's joint_spread; the packaged cf-lstm: 0.25)",
-    )
-    p.add_argument(
-        "--joint-weight",
-        type=float,
-        default=None,
-        metavar="W",
-        help="the joint selection's cost of one colliding agent against the candidates' "
-        "log-likelihood (its config's joint_collision_weight; the packaged cf-lstm: 2)",
-    )
+    _add_sampling_options(p)
     p.add_argument(
         "--part",
         choices=("test", "val"),
@@ -102,6 +50,64 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "training data, to choose settings without the test scene",
     )
     p.set_defaults(func=run)
+
+
+def _add_sampling_options(p: argparse.ArgumentParser) -> None:
+    """The flags that set how the model samples and selects
+    (:class:`~cftraj.sampling.SamplingConfig`, through :mod:`cftraj.evaluate`)."""
+    p.add_argument(
+        "--sample-spread",
+        type=float,
+        default=None,
+        metavar="S",
+        help="scale the standard normal draws of the models that sample their Gaussians or "
+        "a latent (their sample.spread, default 1; cv-sampled: its fitted spreads)",
+    )
+    p.add_argument(
+        "--sample-coupling",
+        choices=COUPLINGS,
+        default=None,
+        help="samples drawn independently per agent, or shared by a window's agents (joint "
+        "sample k puts every agent at the same quantile; sample.coupling)",
+    )
+    p.add_argument(
+        "--sample-draws",
+        choices=DRAWS,
+        default=None,
+        help="a row's standard normal draws independent, or a randomly shifted Sobol set "
+        "that covers the distribution evenly (each draw still exactly Gaussian; sample.draws)",
+    )
+    p.add_argument(
+        "--sample-shape",
+        choices=EVAL_SHAPES,
+        default=None,
+        help="the Gaussian models' samples as their Gaussians' (gaussian) or as the mean's "
+        "own motion turned and stretched by spreads read off them (polar), or so with one "
+        "angle and one speed spread per scene window (polar-window; sample.shape)",
+    )
+    p.add_argument(
+        "--sample-mean",
+        choices=EVAL_MEANS,
+        default=None,
+        help="draw those samples around the joint selection's choice (selected) or the "
+        "network's own mean (network; sample.mean)",
+    )
+    p.add_argument(
+        "--joint-spread",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the test-time joint selection's candidate spread, for a model that has one "
+        "(its sample.joint_spread; the packaged cf-lstm: 0.25)",
+    )
+    p.add_argument(
+        "--joint-weight",
+        type=float,
+        default=None,
+        metavar="W",
+        help="the joint selection's cost of one colliding agent against the candidates' "
+        "log-likelihood (its sample.joint_collision_weight; the packaged cf-lstm: 2)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

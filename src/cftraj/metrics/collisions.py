@@ -19,6 +19,7 @@ scenes of up to ~100 agents; a single scene is never split).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import torch
 from torch import Tensor
@@ -358,6 +359,45 @@ def boxes_overlap(
     )
 
 
+def _first_box_overlaps(
+    a: Tensor,
+    ha: Tensor,
+    a_ok: Tensor,
+    b: Tensor,
+    hb: Tensor,
+    b_ok: Tensor,
+    lg: Tensor,
+    wd: Tensor,
+    *,
+    not_self: Tensor,
+    point_step: Tensor,
+    n_steps: int,
+) -> Tensor:
+    """``(B, N)`` the first step at which agent ``i``'s box (centres ``a`` ``(B, N, S, 2)``,
+    headings ``ha``, valid ``a_ok``, sizes ``lg``/``wd`` ``(B, N)``) overlaps partner
+    ``j``'s in ``b``/``hb``/``b_ok`` at one of the ``S`` interpolated points, ``n_steps``
+    where it never does (:func:`first_collision_step_boxes`; ``point_step`` maps a point
+    to its step, ``not_self`` is the ``(N, N)`` pair mask)."""
+    # Agent i along dim 1 (its own box), partner j along dim 2 (j's box in others).
+    # Boxes can only overlap if their circumscribed circles do; that cheap test on the
+    # full (b, N, N, S) grid leaves the separating-axis test to the few close pairs.
+    # The filter's slack only has to be generous: the exact test decides.
+    reach = torch.hypot(lg, wd) / 2
+    reach_pair = (reach[:, :, None] + reach[:, None, :]) * (1 + 1e-5) + 2 * BOX_TOLERANCE
+    dx = b[:, None, :, :, 0] - a[:, :, None, :, 0]
+    dy = b[:, None, :, :, 1] - a[:, :, None, :, 1]
+    near = dx.square() + dy.square() <= reach_pair[..., None].square()
+    near &= a_ok[:, :, None] & b_ok[:, None] & not_self
+    bi, i, j, k = near.nonzero(as_tuple=True)
+    overlap = boxes_overlap(
+        a[bi, i, k], ha[bi, i, k], lg[bi, i], wd[bi, i],
+        b[bi, j, k], hb[bi, j, k], lg[bi, j], wd[bi, j],
+    )  # fmt: skip
+    out = torch.full(a.shape[:2], n_steps, dtype=torch.int64, device=a.device)
+    flat = (bi * a.shape[1] + i)[overlap]
+    return out.view(-1).scatter_reduce(0, flat, point_step[k[overlap]], "amin").view_as(out)
+
+
 def first_collision_step_boxes(
     traj: Tensor,
     valid: Tensor | None,
@@ -411,41 +451,7 @@ def first_collision_step_boxes(
     not_self = _others_mask(n_agents, traj.device)
     point_step = _point_steps(n_points, n_steps, substeps, traj.device)
 
-    def hits(
-        a: Tensor,
-        ha: Tensor,
-        a_ok: Tensor,
-        b: Tensor,
-        hb: Tensor,
-        b_ok: Tensor,
-        lg: Tensor,
-        wd: Tensor,
-    ) -> Tensor:
-        # Agent i along dim 1 (its own box), partner j along dim 2 (j's box in others).
-        # Boxes can only overlap if their circumscribed circles do; that cheap test on the
-        # full (b, N, N, S) grid leaves the separating-axis test to the few close pairs.
-        # The filter's slack only has to be generous: the exact test decides.
-        reach = torch.hypot(lg, wd) / 2
-        reach_pair = (reach[:, :, None] + reach[:, None, :]) * (1 + 1e-5) + 2 * BOX_TOLERANCE
-        dx = b[:, None, :, :, 0] - a[:, :, None, :, 0]
-        dy = b[:, None, :, :, 1] - a[:, :, None, :, 1]
-        near = dx.square() + dy.square() <= reach_pair[..., None].square()
-        near &= a_ok[:, :, None] & b_ok[:, None] & not_self
-        bi, i, j, k = near.nonzero(as_tuple=True)
-        overlap = boxes_overlap(
-            a[bi, i, k],
-            ha[bi, i, k],
-            lg[bi, i],
-            wd[bi, i],
-            b[bi, j, k],
-            hb[bi, j, k],
-            lg[bi, j],
-            wd[bi, j],
-        )
-        out = torch.full(a.shape[:2], n_steps, dtype=torch.int64, device=a.device)
-        flat = (bi * a.shape[1] + i)[overlap]
-        return out.view(-1).scatter_reduce(0, flat, point_step[k[overlap]], "amin").view_as(out)
-
+    hits = partial(_first_box_overlaps, not_self=not_self, point_step=point_step, n_steps=n_steps)
     n_batch = lead.numel()
     flat = [
         pos.reshape(n_batch, n_agents, n_points, 2),
