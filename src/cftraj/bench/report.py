@@ -9,7 +9,7 @@ has to be loaded (the panels' predictors and scenes, the data digests).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -87,11 +87,32 @@ def _horizons(entries: Sequence[Entry]) -> list[str]:
     return sorted(hs, key=float)
 
 
-def report_tables(entries: Sequence[Entry]) -> list[tuple[str, str]]:
-    """``(title, markdown)`` of every table the data supports."""
+@dataclass(frozen=True)
+class _Scope:
+    """What the report's tables range over.
+
+    Attributes:
+        entries: the results entries, the ``average`` split's included.
+        splits: the splits in order of first appearance, ``average`` last.
+        models: the main (not ablation) variants in order of first appearance.
+        horizons: the RMSE horizons (seconds, as the entries spell them), nearest first.
+    """
+
+    entries: Sequence[Entry]
+    splits: list[str]
+    models: list[str]
+    horizons: list[str]
+
+    def avg_split(self) -> str:
+        """The split a table with one split shows: the average where there is one."""
+        return "average" if "average" in self.splits else self.splits[0]
+
+
+def _collision_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """Collision rates (%) per split, prediction vs prediction and vs ground-truth
+    neighbours, each beside the ground truth's own rate as the reference."""
+    entries, splits, models = scope.entries, scope.splits, scope.models
     out: list[tuple[str, str]] = []
-    splits, models = _splits(entries), _variants(entries)
-    horizons = _horizons(entries)
     gt = aggregate(entries, "collision_rate", "gt", scale=100)
 
     def gt_ref(split: str) -> str:
@@ -116,106 +137,152 @@ def report_tables(entries: Sequence[Entry]) -> list[tuple[str, str]]:
                 ),
             )
         )
-    if horizons:
-        last = horizons[-1]
-        agg = aggregate(entries, "rmse", last)
-        out.append(
-            (
-                f"RMSE (m) at {last} s",
-                markdown_table(
-                    splits, models, lambda r, c, a=agg: a.get((c, r)), row_title="split"
-                ),
-            )
-        )
-        avg_split = "average" if "average" in splits else splits[0]
-        by_h = {h: aggregate(entries, "rmse", h) for h in horizons}
-        out.append(
-            (
-                f"RMSE (m) by horizon ({avg_split})",
-                markdown_table(
-                    [f"{h} s" for h in horizons],
-                    models,
-                    lambda r, c: by_h[r[:-2]].get((c, avg_split)),
-                    row_title="horizon",
-                ),
-            )
-        )
-    ade, fde = aggregate(entries, "ade"), aggregate(entries, "fde")
-    out.append(
-        ("ADE (m)", markdown_table(splits, models, lambda r, c: ade.get((c, r)), row_title="split"))
-    )
-    out.append(
-        ("FDE (m)", markdown_table(splits, models, lambda r, c: fde.get((c, r)), row_title="split"))
-    )
-    min_ade = aggregate(entries, "min_ade")
-    if min_ade:
-        min_fde = aggregate(entries, "min_fde")
-        k_models = [m for m in models if any(k[0] == m for k in min_ade)]
-        out.append(
-            (
-                "Best-of-k minADE / minFDE (m), best sample chosen per agent",
-                markdown_table(
-                    splits,
-                    [f"{m} minADE" for m in k_models] + [f"{m} minFDE" for m in k_models],
-                    lambda r, c: (min_ade if c.endswith("minADE") else min_fde).get(
-                        (c.rsplit(" ", 1)[0], r)
-                    ),
-                    row_title="split",
-                    best=None,
-                ),
-            )
-        )
-    joint_ade = aggregate(entries, "joint_min_ade")
-    if joint_ade:
-        joint_fde = aggregate(entries, "joint_min_fde")
-        samples = aggregate(entries, "collision_rate_samples", "pred_pred", scale=100)
-        best = aggregate(entries, "collision_rate_joint_best", "pred_pred", scale=100)
-        k_models = [m for m in models if any(k[0] == m for k in joint_ade)]
-        columns = {
-            "joint minADE": joint_ade,
-            "joint minFDE": joint_fde,
-            "coll. samples (%)": samples,
-            "coll. joint best (%)": best,
-        }
-        out.append(
-            (
-                "Best-of-k, one sample per window (joint), and the joint samples' "
-                "pred-pred collision rate",
-                markdown_table(
-                    [f"{m}: {c}" for m in k_models for c in columns],
-                    splits,
-                    lambda r, c: columns[r.split(": ", 1)[1]].get((r.split(": ", 1)[0], c)),
-                    row_title="model: metric",
-                    best=None,
-                ),
-            )
-        )
-    ablations = _variants(entries, ablation=True)
-    if ablations:
-        rows = [v for v in ("cf-lstm", *ablations) if v in _variants(entries, None)]
-        avg_split = "average" if "average" in splits else splits[0]
-        cols = {
-            "ADE (m)": aggregate(entries, "ade"),
-            **(
-                {f"RMSE@{horizons[-1]}s (m)": aggregate(entries, "rmse", horizons[-1])}
-                if horizons
-                else {}
-            ),
-            "coll. pred-pred (%)": aggregate(entries, "collision_rate", "pred_pred", scale=100),
-            "coll. pred-gt (%)": aggregate(entries, "collision_rate", "pred_gt", scale=100),
-        }
-        lines = ["| variant | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
-        for r in rows:
-            lines.append(
-                f"| {r} | "
-                + " | ".join(
-                    _cell(a.get((r, avg_split)), 2 if "%" in name else 3)
-                    for name, a in cols.items()
-                )
-                + " |"
-            )
-        out.append((f"Ablation ({avg_split})", "\n".join(lines)))
     return out
+
+
+def _rmse_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """RMSE (m) per split at the last horizon, and by horizon on one split; none where
+    the entries have no RMSE."""
+    entries, splits, models, horizons = scope.entries, scope.splits, scope.models, scope.horizons
+    if not horizons:
+        return []
+    last = horizons[-1]
+    agg = aggregate(entries, "rmse", last)
+    avg_split = scope.avg_split()
+    by_h = {h: aggregate(entries, "rmse", h) for h in horizons}
+    return [
+        (
+            f"RMSE (m) at {last} s",
+            markdown_table(splits, models, lambda r, c, a=agg: a.get((c, r)), row_title="split"),
+        ),
+        (
+            f"RMSE (m) by horizon ({avg_split})",
+            markdown_table(
+                [f"{h} s" for h in horizons],
+                models,
+                lambda r, c: by_h[r[:-2]].get((c, avg_split)),
+                row_title="horizon",
+            ),
+        ),
+    ]
+
+
+def _displacement_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """ADE and FDE (m) per split."""
+    entries, splits, models = scope.entries, scope.splits, scope.models
+    ade, fde = aggregate(entries, "ade"), aggregate(entries, "fde")
+    return [
+        (
+            "ADE (m)",
+            markdown_table(splits, models, lambda r, c: ade.get((c, r)), row_title="split"),
+        ),
+        (
+            "FDE (m)",
+            markdown_table(splits, models, lambda r, c: fde.get((c, r)), row_title="split"),
+        ),
+    ]
+
+
+def _best_of_k_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """minADE and minFDE (m) per split, the best sample chosen per agent, for the models
+    that sample; none where no model does."""
+    entries, splits, models = scope.entries, scope.splits, scope.models
+    min_ade = aggregate(entries, "min_ade")
+    if not min_ade:
+        return []
+    min_fde = aggregate(entries, "min_fde")
+    k_models = [m for m in models if any(k[0] == m for k in min_ade)]
+    return [
+        (
+            "Best-of-k minADE / minFDE (m), best sample chosen per agent",
+            markdown_table(
+                splits,
+                [f"{m} minADE" for m in k_models] + [f"{m} minFDE" for m in k_models],
+                lambda r, c: (min_ade if c.endswith("minADE") else min_fde).get(
+                    (c.rsplit(" ", 1)[0], r)
+                ),
+                row_title="split",
+                best=None,
+            ),
+        )
+    ]
+
+
+def _joint_best_of_k_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """Joint best-of-k (one sample for the whole window) and the samples' pred-pred
+    collision rates, one row per model and metric, one column per split; none where no
+    model has joint samples."""
+    entries, splits, models = scope.entries, scope.splits, scope.models
+    joint_ade = aggregate(entries, "joint_min_ade")
+    if not joint_ade:
+        return []
+    joint_fde = aggregate(entries, "joint_min_fde")
+    samples = aggregate(entries, "collision_rate_samples", "pred_pred", scale=100)
+    best = aggregate(entries, "collision_rate_joint_best", "pred_pred", scale=100)
+    k_models = [m for m in models if any(k[0] == m for k in joint_ade)]
+    columns = {
+        "joint minADE": joint_ade,
+        "joint minFDE": joint_fde,
+        "coll. samples (%)": samples,
+        "coll. joint best (%)": best,
+    }
+    return [
+        (
+            "Best-of-k, one sample per window (joint), and the joint samples' "
+            "pred-pred collision rate",
+            markdown_table(
+                [f"{m}: {c}" for m in k_models for c in columns],
+                splits,
+                lambda r, c: columns[r.split(": ", 1)[1]].get((r.split(": ", 1)[0], c)),
+                row_title="model: metric",
+                best=None,
+            ),
+        )
+    ]
+
+
+def _ablation_tables(scope: _Scope) -> list[tuple[str, str]]:
+    """The ablations beside cf-lstm on one split: ADE, last-horizon RMSE and collision
+    rates, nothing bold; none where there are no ablations."""
+    entries, horizons = scope.entries, scope.horizons
+    ablations = _variants(entries, ablation=True)
+    if not ablations:
+        return []
+    rows = [v for v in ("cf-lstm", *ablations) if v in _variants(entries, None)]
+    avg_split = scope.avg_split()
+    cols = {
+        "ADE (m)": aggregate(entries, "ade"),
+        **(
+            {f"RMSE@{horizons[-1]}s (m)": aggregate(entries, "rmse", horizons[-1])}
+            if horizons
+            else {}
+        ),
+        "coll. pred-pred (%)": aggregate(entries, "collision_rate", "pred_pred", scale=100),
+        "coll. pred-gt (%)": aggregate(entries, "collision_rate", "pred_gt", scale=100),
+    }
+    lines = ["| variant | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    for r in rows:
+        lines.append(
+            f"| {r} | "
+            + " | ".join(
+                _cell(a.get((r, avg_split)), 2 if "%" in name else 3) for name, a in cols.items()
+            )
+            + " |"
+        )
+    return [(f"Ablation ({avg_split})", "\n".join(lines))]
+
+
+def report_tables(entries: Sequence[Entry]) -> list[tuple[str, str]]:
+    """``(title, markdown)`` of every table the data supports."""
+    scope = _Scope(entries, _splits(entries), _variants(entries), _horizons(entries))
+    return [
+        *_collision_tables(scope),
+        *_rmse_tables(scope),
+        *_displacement_tables(scope),
+        *_best_of_k_tables(scope),
+        *_joint_best_of_k_tables(scope),
+        *_ablation_tables(scope),
+    ]
 
 
 def summary_lines(entries: Sequence[Entry]) -> list[str]:
