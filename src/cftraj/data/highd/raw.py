@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -370,6 +370,30 @@ def lane_grid(
     return out, lanes
 
 
+class _Positions(NamedTuple):
+    """The per-row geometry of a recording in cftraj's frame, and its facts.
+
+    Attributes:
+        x, y: ``(n,)`` float64 centres, metres, right-handed.
+        length, width: ``(n,)`` float64 box sides, metres.
+        lane: ``(n,)`` int64 lane as the source numbers it (0 without lanes).
+        along: ``(n,)`` float64 metres along the driving direction (highD), or None.
+        grid_lane: ``(n,)`` int16 :func:`lane_grid` lane (highD), or None.
+        heading: ``(n,)`` float32 radians in (-pi, pi] (inD/rounD), or None.
+        facts: report entries beyond the frame rate (highD's markings and lanes).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    lane: np.ndarray
+    along: np.ndarray | None
+    grid_lane: np.ndarray | None
+    heading: np.ndarray | None
+    facts: dict[str, Any]
+
+
 def read_recording(rec: Recording, fmt: DroneFormat) -> tuple[RawPeriod, dict[str, Any]]:
     """One recording as a :class:`~cftraj.data.ngsim.raw.RawPeriod` in cftraj's frame
     (centres, right-handed, metres) with its facts for the report.
@@ -381,12 +405,59 @@ def read_recording(rec: Recording, fmt: DroneFormat) -> tuple[RawPeriod, dict[st
         DataError: missing files or columns (named), non-numeric cells, a track id
             missing from ``tracksMeta.csv``, bad lane markings or frame rate.
     """
+    meta, dt = _recording_meta(rec, fmt)
+    tmeta = _track_meta(rec, fmt)
+    cols, n_read = _read_tracks(rec.tracks, fmt)
+    cols, ok = _drop_invalid_rows(cols, n_read)
+    tid = cols["id"].astype(np.int64)
+    where_c = _meta_rows(rec, tmeta["id"], tid, ok)
+    v_class = tmeta["class"][where_c]
+    if fmt.lanes:
+        pos = _highd_positions(rec, meta, cols, tmeta["direction"][where_c])
+    else:
+        pos = _centred_positions(cols)
+    raw = RawPeriod(
+        name=rec.name,
+        location=fmt.name,
+        source=str(rec.tracks),
+        vehicle_id=tid,
+        frame=cols["frame"].astype(np.int64),
+        x=pos.x,
+        y=pos.y,
+        length=pos.length,
+        width=pos.width,
+        v_class=v_class,
+        lane=pos.lane,
+        rows_invalid=int((~ok).sum()),
+        dt=dt,
+        along=pos.along,
+        grid_lane=pos.grid_lane,
+        heading=pos.heading,
+        unit_note=f"{fmt.title} positions are metres",
+    )
+    return raw, {"frame_rate": round(1.0 / dt, 6), **pos.facts}
+
+
+def _recording_meta(rec: Recording, fmt: DroneFormat) -> tuple[pd.DataFrame, float]:
+    """``recordingMeta.csv`` (its one row, fields named as in ``fmt``) with the seconds
+    per frame, read first so that a bad frame rate is reported before any track."""
     meta = _read_small_csv(rec.recording_meta, fmt, fmt.recording_columns)
     dt = frame_dt(
         rec.recording_meta, float(_number(rec.recording_meta, meta, "frame_rate", "frameRate")[0])
     )
-    tmeta = _track_meta(rec, fmt)
-    cols, n_read = _read_tracks(rec.tracks, fmt)
+    return meta, dt
+
+
+def _drop_invalid_rows(
+    cols: dict[str, np.ndarray], n_read: int
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Rows with an empty or non-finite cell, or a non-integer frame, id or lane, are
+    counted and dropped rather than refused (as NGSIM's are).
+
+    Returns:
+        The kept rows' columns, and the ``(n_read,)`` bool mask of the kept rows in
+        file order (for line numbers and ``rows_invalid``).
+    """
     ok = np.ones(n_read, dtype=bool)
     for key, col in cols.items():
         ok &= np.isfinite(col)
@@ -394,63 +465,75 @@ def read_recording(rec: Recording, fmt: DroneFormat) -> tuple[RawPeriod, dict[st
             ok &= col == np.round(col)
     if not ok.all():
         cols = {k: v[ok] for k, v in cols.items()}
-    tid = cols["id"].astype(np.int64)
-    where = np.searchsorted(tmeta["id"], tid)
-    where_c = np.minimum(where, len(tmeta["id"]) - 1)
-    known = tmeta["id"][where_c] == tid
+    return cols, ok
+
+
+def _meta_rows(rec: Recording, ids: np.ndarray, tid: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Each kept row's index into the sorted ``tracksMeta.csv`` ids ``ids``, for its
+    class and direction; a track missing there is refused with its line in the file.
+
+    Args:
+        ids: ``(m,)`` int64 sorted track ids of ``tracksMeta.csv``.
+        tid: ``(n,)`` int64 track id of each kept row.
+        ok: ``(n_read,)`` bool mask of the kept rows among those read.
+    """
+    where = np.searchsorted(ids, tid)
+    where_c = np.minimum(where, len(ids) - 1)
+    known = ids[where_c] == tid
     if not known.all():
         i = int(np.nonzero(~known)[0][0])
         line = int(np.nonzero(ok)[0][i]) + 2
         raise DataError(
             f"{rec.tracks}: line {line}: track {tid[i]} is not in {rec.tracks_meta.name}"
         )
-    v_class = tmeta["class"][where_c]
-    facts: dict[str, Any] = {"frame_rate": round(1.0 / dt, 6)}
-    if fmt.lanes:
-        upper = lane_markings(rec.recording_meta, meta["upper"].iloc[0], "upperLaneMarkings")
-        lower = lane_markings(rec.recording_meta, meta["lower"].iloc[0], "lowerLaneMarkings")
-        direction = tmeta["direction"][where_c]
-        x = cols["x"] + cols["width"] / 2
-        y_image = cols["y"] + cols["height"] / 2
-        grid, lanes = lane_grid(cols["lane"].astype(np.int64), y_image, direction, upper, lower)
-        length, width = cols["width"], cols["height"]
-        y = -y_image
-        along = np.where(direction == 2, x, -x)
-        heading = None
-        lane = cols["lane"].astype(np.int64)
-        facts.update(
-            {
-                "upper_lane_markings": upper.tolist(),
-                "lower_lane_markings": lower.tolist(),
-                "lanes": {str(k): v for k, v in lanes.items()},
-            }
-        )
-    else:
-        x, y = cols["x"], cols["y"]
-        length, width = cols["length"], cols["width"]
-        grid, along = None, None
-        # Degrees counter-clockwise from +x -> radians in (-pi, pi].
-        heading = (np.pi - np.mod(np.pi - np.deg2rad(cols["heading"]), 2 * np.pi)).astype(
-            np.float32
-        )
-        lane = np.zeros(len(x), dtype=np.int64)
-    raw = RawPeriod(
-        name=rec.name,
-        location=fmt.name,
-        source=str(rec.tracks),
-        vehicle_id=tid,
-        frame=cols["frame"].astype(np.int64),
+    return where_c
+
+
+def _highd_positions(
+    rec: Recording, meta: pd.DataFrame, cols: dict[str, np.ndarray], direction: np.ndarray
+) -> _Positions:
+    """highD's corner boxes in the image frame -> centres with ``y`` flipped, and each
+    row's lane placed between the recording's markings.
+
+    Args:
+        meta: ``recordingMeta.csv`` with its ``upper`` and ``lower`` markings.
+        cols: the kept rows' columns (metres, image frame).
+        direction: ``(n,)`` int64 driving direction of each row's track (1 upper, 2 lower).
+    """
+    upper = lane_markings(rec.recording_meta, meta["upper"].iloc[0], "upperLaneMarkings")
+    lower = lane_markings(rec.recording_meta, meta["lower"].iloc[0], "lowerLaneMarkings")
+    x = cols["x"] + cols["width"] / 2
+    y_image = cols["y"] + cols["height"] / 2
+    grid, lanes = lane_grid(cols["lane"].astype(np.int64), y_image, direction, upper, lower)
+    return _Positions(
         x=x,
-        y=y,
-        length=length,
-        width=width,
-        v_class=v_class,
-        lane=lane,
-        rows_invalid=int((~ok).sum()),
-        dt=dt,
-        along=along,
+        y=-y_image,
+        length=cols["width"],
+        width=cols["height"],
+        lane=cols["lane"].astype(np.int64),
+        along=np.where(direction == 2, x, -x),
         grid_lane=grid,
-        heading=heading,
-        unit_note=f"{fmt.title} positions are metres",
+        heading=None,
+        facts={
+            "upper_lane_markings": upper.tolist(),
+            "lower_lane_markings": lower.tolist(),
+            "lanes": {str(k): v for k, v in lanes.items()},
+        },
     )
-    return raw, facts
+
+
+def _centred_positions(cols: dict[str, np.ndarray]) -> _Positions:
+    """inD/rounD's centres as they are (metres), with the heading in radians; no lanes."""
+    # Degrees counter-clockwise from +x -> radians in (-pi, pi].
+    heading = (np.pi - np.mod(np.pi - np.deg2rad(cols["heading"]), 2 * np.pi)).astype(np.float32)
+    return _Positions(
+        x=cols["x"],
+        y=cols["y"],
+        length=cols["length"],
+        width=cols["width"],
+        lane=np.zeros(len(cols["x"]), dtype=np.int64),
+        along=None,
+        grid_lane=None,
+        heading=heading,
+        facts={},
+    )
