@@ -11,7 +11,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -218,6 +218,18 @@ def _refuse_sparse_time_base(
     )
 
 
+class _DenseIndex(NamedTuple):
+    """Where each of the ``R`` table rows goes in the dense ``(N, T)`` arrays."""
+
+    agent_ids: np.ndarray  # (N,) int64 source ids, sorted
+    agent: np.ndarray  # (R,) agent index of each row
+    time: np.ndarray  # (R,) int64 time index of each row
+    n_agents: int  # N
+    n_frames: int  # T
+    frame0: int  # source frame id of time index 0
+    step: int  # source frame ids per time index
+
+
 def scene_from_table(
     table: pd.DataFrame,
     dt: float,
@@ -251,6 +263,47 @@ def scene_from_table(
     if len(table) == 0:
         raise DataError(f"{where}: no rows")
     label = row_label or (lambda i: f"row {i}")
+    index = _dense_index(table, frame_step, where, label)
+    valid = _presence(index, where)
+    pos = _scatter_pairs(table, "x", "y", index)
+    vel = _velocities(table, index, pos, valid, dt)
+    # Called from here, not from a helper: its warning's stacklevel names our caller.
+    warn_implausible_speed(vel[valid], where)
+
+    # Per-agent attributes come from each agent's first row in table order.
+    _, first = np.unique(index.agent, return_index=True)
+    codes = _agent_type_codes(table, first, index.n_agents, where)
+    extent = _agent_extent(table, first)
+    heading = _heading(table, index)
+    return Scene(
+        positions=pos,
+        velocities=vel,
+        valid=valid,
+        agent_ids=index.agent_ids,
+        agent_type=codes,
+        dt=float(dt),
+        frame0=index.frame0,
+        frame_step=index.step,
+        extent=extent,
+        heading=heading,
+        metadata=dict(metadata or {}),
+    )
+
+
+def _dense_index(
+    table: pd.DataFrame,
+    frame_step: int | None,
+    where: str,
+    label: Callable[[int], str],
+) -> _DenseIndex:
+    """The dense ``(N, T)`` cell of each row: agents in sorted id order, time on the
+    frame grid (:func:`_frame_index`).
+
+    Raises:
+        DataError: a frame id off the grid, a time axis far emptier than any recording
+            (:func:`_refuse_sparse_time_base`), or more than :data:`MAX_DENSE_CELLS`
+            cells, checked in that order before the dense arrays are allocated.
+    """
     frames = table["frame"].to_numpy(dtype=np.int64)
     ids = table["agent_id"].to_numpy(dtype=np.int64)
     t_idx, frame0, step = _frame_index(frames, ids, frame_step, where, label)
@@ -262,62 +315,86 @@ def scene_from_table(
             f"{where}: {n} agents x {t} frames is too large for one dense scene; "
             "check the frame column's units or split the recording"
         )
-    valid = np.zeros((n, t), dtype=bool)
-    flat = a_idx * t + t_idx
+    return _DenseIndex(agent_ids, a_idx, t_idx, n, t, frame0, step)
+
+
+def _presence(index: _DenseIndex, where: str) -> np.ndarray:
+    """The ``(N, T)`` bool mask of the cells some row fills.
+
+    Raises:
+        DataError: two rows for one cell (a repeated (frame, agent_id)), which would
+            otherwise silently overwrite each other.
+    """
+    valid = np.zeros((index.n_agents, index.n_frames), dtype=bool)
+    flat = index.agent * index.n_frames + index.time
     if len(np.unique(flat)) != len(flat):
         raise DataError(f"{where}: duplicate (frame, agent_id) rows")
-    valid[a_idx, t_idx] = True
-    pos = np.zeros((n, t, 2), dtype=np.float32)
-    pos[a_idx, t_idx, 0] = table["x"].to_numpy(dtype=np.float64)
-    pos[a_idx, t_idx, 1] = table["y"].to_numpy(dtype=np.float64)
-    if "vx" in table and "vy" in table:
-        vel = np.zeros((n, t, 2), dtype=np.float32)
-        vel[a_idx, t_idx, 0] = table["vx"].to_numpy(dtype=np.float64)
-        vel[a_idx, t_idx, 1] = table["vy"].to_numpy(dtype=np.float64)
-    else:
-        vel = finite_difference_velocity(pos, linked_steps(valid), dt)
-    warn_implausible_speed(vel[valid], where)
+    valid[index.agent, index.time] = True
+    return valid
 
-    # Per-agent attributes come from each agent's first row in table order.
-    _, first = np.unique(a_idx, return_index=True)
-    if "type" in table:
-        types = table["type"].to_numpy()[first]
-        if types.dtype.kind in "iu":
-            codes = types.astype(np.int8)
-        else:
-            try:
-                lookup = {name: agent_type_code(str(name)) for name in pd.unique(types)}
-            except DataError as exc:
-                raise DataError(f"{where}: column 'type': {exc}") from None
-            codes = pd.Series(types).map(lookup).to_numpy(dtype=np.int8)
-    else:
-        codes = np.zeros(n, dtype=np.int8)
-    extent = None
-    if "length" in table and "width" in table:
-        extent = np.stack(
-            [
-                table["length"].to_numpy(np.float64)[first],
-                table["width"].to_numpy(np.float64)[first],
-            ],
-            axis=-1,
-        ).astype(np.float32)
-    heading = None
-    if "heading" in table:
-        heading = np.zeros((n, t), dtype=np.float32)
-        heading[a_idx, t_idx] = table["heading"].to_numpy(dtype=np.float64)
-    return Scene(
-        positions=pos,
-        velocities=vel,
-        valid=valid,
-        agent_ids=agent_ids,
-        agent_type=codes,
-        dt=float(dt),
-        frame0=frame0,
-        frame_step=step,
-        extent=extent,
-        heading=heading,
-        metadata=dict(metadata or {}),
-    )
+
+def _scatter_pairs(table: pd.DataFrame, cx: str, cy: str, index: _DenseIndex) -> np.ndarray:
+    """Columns ``cx``, ``cy`` of the rows in their cells of an ``(N, T, 2)`` float32
+    array (positions in metres, velocities in m/s), zero where no row is."""
+    out = np.zeros((index.n_agents, index.n_frames, 2), dtype=np.float32)
+    out[index.agent, index.time, 0] = table[cx].to_numpy(dtype=np.float64)
+    out[index.agent, index.time, 1] = table[cy].to_numpy(dtype=np.float64)
+    return out
+
+
+def _velocities(
+    table: pd.DataFrame, index: _DenseIndex, pos: np.ndarray, valid: np.ndarray, dt: float
+) -> np.ndarray:
+    """``(N, T, 2)`` float32 velocities in m/s: the table's ``vx``, ``vy`` where it has
+    both, else finite differences of ``pos`` (metres) over ``dt`` seconds between the
+    ``valid`` cells."""
+    if "vx" in table and "vy" in table:
+        return _scatter_pairs(table, "vx", "vy", index)
+    return finite_difference_velocity(pos, linked_steps(valid), dt)
+
+
+def _agent_type_codes(table: pd.DataFrame, first: np.ndarray, n: int, where: str) -> np.ndarray:
+    """``(N,)`` int8 codes into :data:`AGENT_TYPES` from the ``type`` of each agent's
+    ``first`` row: integer codes as they are, names (and aliases) looked up, and
+    ``unknown`` for all without the column.
+
+    Raises:
+        DataError: a type name that is not known.
+    """
+    if "type" not in table:
+        return np.zeros(n, dtype=np.int8)
+    types = table["type"].to_numpy()[first]
+    if types.dtype.kind in "iu":
+        return types.astype(np.int8)
+    try:
+        lookup = {name: agent_type_code(str(name)) for name in pd.unique(types)}
+    except DataError as exc:
+        raise DataError(f"{where}: column 'type': {exc}") from None
+    return pd.Series(types).map(lookup).to_numpy(dtype=np.int8)
+
+
+def _agent_extent(table: pd.DataFrame, first: np.ndarray) -> np.ndarray | None:
+    """``(N, 2)`` float32 (length, width) in metres from each agent's ``first`` row;
+    None unless the table has both columns."""
+    if not ("length" in table and "width" in table):
+        return None
+    return np.stack(
+        [
+            table["length"].to_numpy(np.float64)[first],
+            table["width"].to_numpy(np.float64)[first],
+        ],
+        axis=-1,
+    ).astype(np.float32)
+
+
+def _heading(table: pd.DataFrame, index: _DenseIndex) -> np.ndarray | None:
+    """``(N, T)`` float32 heading in radians (counter-clockwise from +x), zero where no
+    row is; None without a ``heading`` column."""
+    if "heading" not in table:
+        return None
+    heading = np.zeros((index.n_agents, index.n_frames), dtype=np.float32)
+    heading[index.agent, index.time] = table["heading"].to_numpy(dtype=np.float64)
+    return heading
 
 
 def warn_implausible_speed(velocities: np.ndarray, where: str) -> None:

@@ -16,7 +16,7 @@ import difflib
 import io
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -165,6 +165,25 @@ def _show(value: Any) -> str:
     return repr(value)
 
 
+class _Source(NamedTuple):
+    """Where a table came from, so that a message names a row as the user finds it."""
+
+    where: str | Path
+    path: Path
+    csv_header: bool
+
+    def row(self, i: int) -> str:
+        """Row ``i`` of the table as the user finds it: its CSV line or parquet row."""
+        return _row_label(self.path, i, self.csv_header)
+
+    def bad_value(self, i: int, col: str, value: Any, what: str) -> DataError:
+        """The error for the cell of row ``i``, column ``col``: its ``value`` and ``what``
+        is wrong with it (``is not finite``...)."""
+        return DataError(
+            f"{self.where}: {self.row(i)}, column {col!r}: value {_show(value)} {what}"
+        )
+
+
 def validate_tracks(
     df: pd.DataFrame,
     where: str | Path,
@@ -182,7 +201,32 @@ def validate_tracks(
     Raises:
         DataError: naming ``where``, the column or row, and the defect.
     """
-    path = Path(str(where))
+    source = _Source(where, Path(str(where)), csv_header)
+    df = _fold_column_names(df, where, required, optional_numeric)
+    present = list(df.columns)
+    _check_required_columns(present, required, where)
+    out = pd.DataFrame(index=df.index)
+    for col in [*required, *[c for c in optional_numeric if c in present]]:
+        out[col] = _numeric_column(df[col], col, source)
+    _check_positive_sizes(out, df, source)
+    if "type" in present:
+        out["type"] = df["type"].fillna("unknown").astype(str).str.strip().str.lower()
+    _check_unique_rows(out, source)
+    return out.reset_index(drop=True)
+
+
+def _fold_column_names(
+    df: pd.DataFrame,
+    where: str | Path,
+    required: Sequence[str],
+    optional_numeric: Sequence[str],
+) -> pd.DataFrame:
+    """``df`` with its column names stripped and lower-cased, so that ``Frame `` finds
+    ``frame``; two names the reader knows that fold to one would be ambiguous.
+
+    Raises:
+        DataError: two columns that fold to one known column name.
+    """
     folded: dict[str, object] = {}
     for c in df.columns:
         key = str(c).strip().lower()
@@ -193,8 +237,16 @@ def validate_tracks(
             )
         folded.setdefault(key, c)
     rename = {c: str(c).strip().lower() for c in df.columns}
-    df = df.rename(columns=rename)
-    present = list(df.columns)
+    return df.rename(columns=rename)
+
+
+def _check_required_columns(present: list[str], required: Sequence[str], where: str | Path) -> None:
+    """Every required column among the (folded) names ``present``; a near miss is
+    suggested, as a misspelt header is the usual cause.
+
+    Raises:
+        DataError: the first required column missing, with the columns found.
+    """
     for col in required:
         if col not in present:
             close = difflib.get_close_matches(col, present, n=1, cutoff=0.6)
@@ -203,77 +255,118 @@ def validate_tracks(
                 f"{where}: missing required column {col!r} (columns found: "
                 f"{', '.join(map(str, present))}){hint}"
             )
-    out = pd.DataFrame(index=df.index)
-    for col in [*required, *[c for c in optional_numeric if c in present]]:
-        raw = df[col]
-        num = pd.to_numeric(raw, errors="coerce")
-        bad = num.isna().to_numpy()
-        if bad.any():
-            i = int(np.argmax(bad))
-            value = raw.iloc[i]
-            text = "" if value is None else str(value).strip().lower()
-            if isinstance(value, float) or text in ("nan", "-nan", "+nan"):
-                what = "is NaN"
-            elif text == "":
-                what = "is empty"
-            else:
-                what = "is not a number"
-            raise DataError(
-                f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                f"value {_show(value)} {what}"
-            )
-        values = num.to_numpy(dtype=np.float64)
-        nonfinite = ~np.isfinite(values)
-        if nonfinite.any():
-            i = int(np.argmax(nonfinite))
-            raise DataError(
-                f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                f"value {_show(raw.iloc[i])} is not finite"
-            )
-        if col in ("frame", "agent_id"):
-            frac = values != np.round(values)
-            if frac.any():
-                i = int(np.argmax(frac))
-                raise DataError(
-                    f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                    f"value {_show(raw.iloc[i])} is not an integer"
-                )
-            if np.abs(values).max() >= 2**53:
-                i = int(np.argmax(np.abs(values) >= 2**53))
-                raise DataError(
-                    f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                    f"value {_show(raw.iloc[i])} is too large for an id"
-                )
-            out[col] = values.astype(np.int64)
-        else:
-            huge = np.abs(values) > MAX_ABS_VALUE
-            if huge.any():
-                i = int(np.argmax(huge))
-                raise DataError(
-                    f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                    f"value {_show(raw.iloc[i])} is implausibly large "
-                    f"(|value| > {MAX_ABS_VALUE:g}; positions are metres)"
-                )
-            out[col] = values
+
+
+def _numeric_column(raw: pd.Series, col: str, source: _Source) -> np.ndarray:
+    """The ``(R,)`` values of one numeric column: int64 for the ids ``frame`` and
+    ``agent_id``, float64 otherwise (metres, m/s or radians).
+
+    Raises:
+        DataError: at the first cell that is not a finite number, not a whole id that
+            float64 holds exactly, or (not an id) beyond :data:`MAX_ABS_VALUE`.
+    """
+    values = _finite_values(raw, col, source)
+    if col in ("frame", "agent_id"):
+        return _whole_ids(values, raw, col, source)
+    _check_magnitude(values, raw, col, source)
+    return values
+
+
+def _finite_values(raw: pd.Series, col: str, source: _Source) -> np.ndarray:
+    """The cells of ``raw`` (text or numbers) as ``(R,)`` float64, every one finite.
+
+    Raises:
+        DataError: at the first cell that is not a number (saying whether it is NaN,
+            empty or other text), else at the first that is infinite.
+    """
+    num = pd.to_numeric(raw, errors="coerce")
+    bad = num.isna().to_numpy()
+    if bad.any():
+        i = int(np.argmax(bad))
+        value = raw.iloc[i]
+        raise source.bad_value(i, col, value, _why_not_a_number(value))
+    values = num.to_numpy(dtype=np.float64)
+    nonfinite = ~np.isfinite(values)
+    if nonfinite.any():
+        i = int(np.argmax(nonfinite))
+        raise source.bad_value(i, col, raw.iloc[i], "is not finite")
+    return values
+
+
+def _why_not_a_number(value: Any) -> str:
+    """What is wrong with a cell that does not parse as a number, in the message's
+    words: a NaN (written or a float), an empty cell, or other text."""
+    text = "" if value is None else str(value).strip().lower()
+    if isinstance(value, float) or text in ("nan", "-nan", "+nan"):
+        return "is NaN"
+    if text == "":
+        return "is empty"
+    return "is not a number"
+
+
+def _whole_ids(values: np.ndarray, raw: pd.Series, col: str, source: _Source) -> np.ndarray:
+    """Finite ``(R,)`` float64 ids as int64: each a whole number (``10.0`` is one) below
+    2**53, where float64 stops telling neighbouring ids apart.
+
+    Raises:
+        DataError: at the first fractional id, else at the first too large.
+    """
+    frac = values != np.round(values)
+    if frac.any():
+        i = int(np.argmax(frac))
+        raise source.bad_value(i, col, raw.iloc[i], "is not an integer")
+    if np.abs(values).max() >= 2**53:
+        i = int(np.argmax(np.abs(values) >= 2**53))
+        raise source.bad_value(i, col, raw.iloc[i], "is too large for an id")
+    return values.astype(np.int64)
+
+
+def _check_magnitude(values: np.ndarray, raw: pd.Series, col: str, source: _Source) -> None:
+    """Finite ``(R,)`` float64 coordinates, sizes or speeds within :data:`MAX_ABS_VALUE`,
+    so that the float32 arrays of models do not overflow.
+
+    Raises:
+        DataError: at the first value beyond it.
+    """
+    huge = np.abs(values) > MAX_ABS_VALUE
+    if huge.any():
+        i = int(np.argmax(huge))
+        raise source.bad_value(
+            i,
+            col,
+            raw.iloc[i],
+            f"is implausibly large (|value| > {MAX_ABS_VALUE:g}; positions are metres)",
+        )
+
+
+def _check_positive_sizes(out: pd.DataFrame, df: pd.DataFrame, source: _Source) -> None:
+    """Agent ``length`` and ``width`` (metres, in the converted ``out``) above zero; the
+    message shows the cell as written in the raw ``df``.
+
+    Raises:
+        DataError: at the first size not positive, ``length`` checked before ``width``.
+    """
     for col in ("length", "width"):
         if col in out and (out[col] <= 0).any():
             i = int(np.argmax((out[col] <= 0).to_numpy()))
-            raise DataError(
-                f"{where}: {_row_label(path, i, csv_header)}, column {col!r}: "
-                f"value {_show(df[col].iloc[i])} must be positive (metres)"
-            )
-    if "type" in present:
-        out["type"] = df["type"].fillna("unknown").astype(str).str.strip().str.lower()
+            raise source.bad_value(i, col, df[col].iloc[i], "must be positive (metres)")
+
+
+def _check_unique_rows(out: pd.DataFrame, source: _Source) -> None:
+    """One row per (frame, agent_id): a dense scene has one cell for each.
+
+    Raises:
+        DataError: at the first repeated row, naming the row it repeats.
+    """
     dup = out.duplicated(["frame", "agent_id"], keep="first").to_numpy()
     if dup.any():
         i = int(np.argmax(dup))
         frame, agent = int(out["frame"].iloc[i]), int(out["agent_id"].iloc[i])
         first = int(np.argmax(((out["frame"] == frame) & (out["agent_id"] == agent)).to_numpy()))
         raise DataError(
-            f"{where}: {_row_label(path, i, csv_header)}: duplicate row for frame {frame}, "
-            f"agent {agent} (first seen at {_row_label(path, first, csv_header)})"
+            f"{source.where}: {source.row(i)}: duplicate row for frame {frame}, "
+            f"agent {agent} (first seen at {source.row(first)})"
         )
-    return out.reset_index(drop=True)
 
 
 def load_tracks(
