@@ -9,6 +9,7 @@ and writing the ``.mat`` files themselves is :mod:`~cftraj.data.ngsim.matfile`.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import NamedTuple
 
 import numpy as np
 
@@ -113,6 +114,38 @@ def cslstm_from_windows(ws: WindowSet, tracks: Mapping[str, PeriodTracks]) -> Cs
     )
 
 
+class _SampleRows(NamedTuple):
+    """The rows of the kept samples' windows, ``M`` of them: each window's ego, then its
+    grid neighbours by cell.
+
+    Attributes:
+        window: ``(M,)`` int64 window (kept sample) of each row.
+        cell: ``(M,)`` int64 grid cell, -1 for the ego.
+        vehicle: ``(M,)`` int64 vehicle id (the sample's, or the grid's).
+        dataset: ``(M,)`` int64 dataset id of the window.
+        t: ``(M,)`` int64 frame of the window's sample (its last observed frame).
+    """
+
+    window: np.ndarray
+    cell: np.ndarray
+    vehicle: np.ndarray
+    dataset: np.ndarray
+    t: np.ndarray
+
+    @property
+    def is_ego(self) -> np.ndarray:
+        """``(M,)`` bool, the row is its window's ego."""
+        return self.cell < 0
+
+
+class _RowCells(NamedTuple):
+    """The track cell of each row: ``k`` ``(M,)`` int64 (meaningless where not ``ok``),
+    ``ok`` ``(M,)`` bool where the file has a cell of the row's (dataset, vehicle)."""
+
+    k: np.ndarray
+    ok: np.ndarray
+
+
 def cslstm_windows(
     data: CslstmData, spec: WindowSpec | None = None, *, stride: int = 1
 ) -> WindowSet:
@@ -133,11 +166,41 @@ def cslstm_windows(
     """
     if spec is None:
         spec = window_spec(stride * SOURCE_DT)
-    # Sample times on a grid per dataset, starting at its first sample's frame.
+    keep = _kept_samples(data, stride)
+    rows = _sample_rows(data, keep)
+    cells = _row_cells(data, rows)
+    f_span = _frame_span(data, spec)
+    tracks, skey, p_order = _cell_tracks(data, f_span)
+    lane = _row_lanes(data, keep, rows, cells.k, f_span, skey, p_order)
+    choice = _window_choice(data, keep, rows, cells, lane, tracks.num_agents - 1)
+    ws = cut_windows(
+        tracks,
+        choice,
+        spec,
+        DECIMATION,
+        _dataset_names(data),
+        (data.dataset_id[keep] - 1).astype(np.int64),
+        {"dataset": "ngsim", "source": "cslstm-mat", "units": "metres, seconds"},
+    )
+    # An ego is evaluated only where the file has its whole window; ids come from the
+    # samples, since a vehicle named in the grid may have no cell.
+    ws.focal &= ws.valid.all(axis=1)
+    ws.agent_index = np.where(cells.ok, cells.k, -1).astype(np.int64)
+    ws.agent_id = rows.vehicle.astype(np.int64)
+    return ws
+
+
+def _kept_samples(data: CslstmData, stride: int) -> np.ndarray:
+    """``(W,)`` indices of the samples kept: sample times on a grid of ``stride`` frames
+    per dataset, starting at its first sample's frame."""
     _, ds_inv = np.unique(data.dataset_id, return_inverse=True)
     first = np.full(int(ds_inv.max(initial=-1)) + 1, np.iinfo(np.int64).max, dtype=np.int64)
     np.minimum.at(first, ds_inv, data.frame)
-    keep = np.nonzero((data.frame - first[ds_inv]) % stride == 0)[0]
+    return np.nonzero((data.frame - first[ds_inv]) % stride == 0)[0]
+
+
+def _sample_rows(data: CslstmData, keep: np.ndarray) -> _SampleRows:
+    """The windows' rows: the kept samples' egos and the vehicles named in their grids."""
     w = len(keep)
     grid = data.grid[keep]
     nb_w, nb_cell = np.nonzero(grid)
@@ -148,9 +211,13 @@ def cslstm_windows(
     r_win, r_cell, r_veh = r_win[order], r_cell[order], r_veh[order]
     r_ds = data.dataset_id[keep][r_win]
     t = data.frame[keep][r_win]
-    m = len(r_win)
+    return _SampleRows(r_win, r_cell, r_veh, r_ds, t)
 
-    # Look up (dataset, vehicle) -> cell k by sorted keys.
+
+def _row_cells(data: CslstmData, rows: _SampleRows) -> _RowCells:
+    """Look up (dataset, vehicle) -> track cell ``k`` of each row by sorted keys."""
+    m = len(rows.window)
+    r_ds, r_veh = rows.dataset, rows.vehicle
     n_veh = int(max(data.track_shape[1], r_veh.max(initial=0))) + 1
     cell_key = data.track_dataset * n_veh + data.track_vehicle
     cell_order = np.argsort(cell_key, kind="stable")
@@ -161,56 +228,78 @@ def cslstm_windows(
         k_ok = cell_key[k] == r_ds * n_veh + r_veh
     else:
         k, k_ok = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=bool)
-    f_span = (
+    return _RowCells(k, k_ok)
+
+
+def _frame_span(data: CslstmData, spec: WindowSpec) -> int:
+    """Frames per track cell in the ``cell * f_span + frame`` keys: past the file's
+    largest frame by twice a window's length in source frames, so that the keys of one
+    cell stay apart from the next cell's."""
+    return (
         int(max(data.track_frame.max(initial=0), data.frame.max(initial=0)))
         + 2 * spec.length * DECIMATION
         + 2
     )
-    tracks, skey, p_order = _cell_tracks(data, f_span)
 
-    is_ego = r_cell < 0
-    lane = data.lane[keep][r_win].astype(np.int16)
+
+def _row_lanes(
+    data: CslstmData,
+    keep: np.ndarray,
+    rows: _SampleRows,
+    k: np.ndarray,
+    f_span: int,
+    skey: np.ndarray,
+    p_order: np.ndarray,
+) -> np.ndarray:
+    """``(M,)`` int16 Lane_ID of each row at its window's sample frame: the sample's for
+    the ego, from the neighbour's track cell (``k``) otherwise."""
+    lane = data.lane[keep][rows.window].astype(np.int16)
     if len(skey):
         # A neighbour's lane is that of the track point found at (or after) its key at t.
-        at = np.minimum(np.searchsorted(skey, k * f_span + t), len(skey) - 1)
-        lane = np.where(is_ego, lane, data.track_lane[p_order[at]]).astype(np.int16)
-    ptr = np.zeros(w + 1, dtype=np.int64)
-    np.cumsum(np.bincount(r_win, minlength=w), out=ptr[1:])
+        at = np.minimum(np.searchsorted(skey, k * f_span + rows.t), len(skey) - 1)
+        lane = np.where(rows.is_ego, lane, data.track_lane[p_order[at]]).astype(np.int16)
+    return lane
+
+
+def _dataset_names(data: CslstmData) -> list[str]:
+    """Scene names of the dataset ids 1, 2, ...: the period keys, then ``dataset-<id>``."""
     n_ds = int(max(data.track_shape[0], data.dataset_id.max(initial=0)))
-    names = [PERIODS[i] if i < len(PERIODS) else f"dataset-{i + 1}" for i in range(n_ds)]
+    return [PERIODS[i] if i < len(PERIODS) else f"dataset-{i + 1}" for i in range(n_ds)]
+
+
+def _window_choice(
+    data: CslstmData,
+    keep: np.ndarray,
+    rows: _SampleRows,
+    cells: _RowCells,
+    lane: np.ndarray,
+    empty_agent: int,
+) -> WindowChoice:
+    """The windows as a choice for the shared gather: the agent of a row is its track
+    cell (``empty_agent`` where it has none); the egos are focal and carry the file's
+    maneuver labels, -1 for the neighbours."""
+    m, w = len(rows.window), len(keep)
+    is_ego = rows.is_ego
+    ptr = np.zeros(w + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows.window, minlength=w), out=ptr[1:])
     lat = np.full(m, -1, dtype=np.int8)
     lon = np.full(m, -1, dtype=np.int8)
     lat[is_ego] = data.lat_maneuver[keep]
     lon[is_ego] = data.lon_maneuver[keep]
-    choice = WindowChoice(
+    return WindowChoice(
         t_obs=data.frame[keep].astype(np.int64),
         window_ptr=ptr,
         # Rows whose vehicle has no cell read the view's last agent, which is empty.
-        agent=np.where(k_ok, k, tracks.num_agents - 1).astype(np.int64),
+        agent=np.where(cells.ok, cells.k, empty_agent).astype(np.int64),
         focal=is_ego,
         extras={
-            "grid_cell": r_cell.astype(np.int8),
+            "grid_cell": rows.cell.astype(np.int8),
             "lane": lane,
             "lat_maneuver": lat,
             "lon_maneuver": lon,
-            "vehicle_id": r_veh.astype(np.int64),
+            "vehicle_id": rows.vehicle.astype(np.int64),
         },
     )
-    ws = cut_windows(
-        tracks,
-        choice,
-        spec,
-        DECIMATION,
-        names,
-        (data.dataset_id[keep] - 1).astype(np.int64),
-        {"dataset": "ngsim", "source": "cslstm-mat", "units": "metres, seconds"},
-    )
-    # An ego is evaluated only where the file has its whole window; ids come from the
-    # samples, since a vehicle named in the grid may have no cell.
-    ws.focal &= ws.valid.all(axis=1)
-    ws.agent_index = np.where(k_ok, k, -1).astype(np.int64)
-    ws.agent_id = r_veh.astype(np.int64)
-    return ws
 
 
 def _cell_tracks(data: CslstmData, f_span: int) -> tuple[TrackView, np.ndarray, np.ndarray]:

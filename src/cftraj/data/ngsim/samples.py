@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -141,6 +142,68 @@ class SampleIndex:
         return int(len(self.t_obs))
 
 
+class _SampleRows(NamedTuple):
+    """The rows of a period at sample times (``S`` of them), as the neighbour search reads
+    them: one "lane" coordinate and one coordinate to search along.
+
+    Attributes:
+        row: ``(S,)`` int64 row index in the tracks.
+        agent: ``(S,)`` int64 agent index.
+        frame: ``(S,)`` int64 frame.
+        lane: ``(S,)`` int64 grid lane number (0 throughout without a lane grid).
+        y: ``(S,)`` float64 metres searched along: along the road (lane grid) or ``x``.
+        lat: ``(S,)`` float64 metres ``y``, the radius' second coordinate; None on the
+            lane grid.
+        half: metres either side of the ego searched: the grid's 90 ft or the radius.
+        lane_grid: whether the neighbours are the lane grid's (else within a radius).
+    """
+
+    row: np.ndarray
+    agent: np.ndarray
+    frame: np.ndarray
+    lane: np.ndarray
+    y: np.ndarray
+    lat: np.ndarray | None
+    half: float
+    lane_grid: bool
+
+
+class _SearchKeys(NamedTuple):
+    """Sample rows sorted by one float key ``group * big + (y - y0)``, with ``group`` the
+    (sample time, lane) pair, so that the rows near a point of one lane at one time are one
+    ``searchsorted`` range.
+
+    Attributes:
+        fidx: ``(S,)`` int64 sample time index of each sample row.
+        group: ``(S,)`` int64 (time, lane) group of each sample row.
+        y0: metres, the smallest ``y`` (the key's origin).
+        big: metres, a power of two wider than any ``y`` range plus the search margin.
+        order: ``(S,)`` int64 sample rows in key order.
+        skey: ``(S,)`` float64 the sorted keys.
+    """
+
+    fidx: np.ndarray
+    group: np.ndarray
+    y0: float
+    big: float
+    order: np.ndarray
+    skey: np.ndarray
+
+
+class _Pairs(NamedTuple):
+    """(ego, neighbour) pairs of sample rows, ``K`` of them.
+
+    Attributes:
+        ego: ``(K,)`` int64 the ego's sample row.
+        cand: ``(K,)`` int64 the neighbour's sample row.
+        cell: ``(K,)`` int64 the neighbour's grid cell (-1 without a lane grid).
+    """
+
+    ego: np.ndarray
+    cand: np.ndarray
+    cell: np.ndarray
+
+
 def sample_index(
     tracks: PeriodTracks,
     stride: int,
@@ -168,13 +231,26 @@ def sample_index(
     """
     if frame0 is None:
         frame0 = int(tracks.frame.min())
-    step = tracks.decimation
-    hist = (SPEC.n_hist - 1) * step
+    samples = _sample_rows(tracks, frame0, stride, radius_m)
+    ego = _egos(tracks, samples)
+    if len(ego) == 0:
+        return _empty_index(samples.lane_grid)
+    keys = _search_keys(samples, frame0, stride)
+    pair_ego, cand = _candidate_pairs(samples, keys, ego)
+    pairs = _neighbours(samples, keys.fidx, pair_ego, cand)
+    return _ordered_index(tracks, samples, keys.fidx, ego, pairs)
+
+
+def _sample_rows(
+    tracks: PeriodTracks, frame0: int, stride: int, radius_m: float | None
+) -> _SampleRows:
+    """The rows at sample times, in the coordinates the neighbour search uses."""
     on_grid = (tracks.frame - frame0) % stride == 0
     srow = np.nonzero(on_grid)[0]  # rows at sample times
     s_agent = tracks.row_agent[srow]
     s_frame = tracks.frame[srow]
     lane_grid = radius_m is None
+    s_lat = None
     if lane_grid:
         s_lane = tracks.lanes[srow].astype(np.int64)
         s_y = tracks.lon[srow]
@@ -184,53 +260,91 @@ def sample_index(
         s_lane = np.zeros(len(srow), dtype=np.int64)
         s_y, s_lat = tracks.xy[srow, 0], tracks.xy[srow, 1]
         half = float(radius_m)  # type: ignore[arg-type]
+    return _SampleRows(srow, s_agent, s_frame, s_lane, s_y, s_lat, half, lane_grid)
+
+
+def _egos(tracks: PeriodTracks, samples: _SampleRows) -> np.ndarray:
+    """Sample rows that make a window: the agent has its full history (``n_hist`` points
+    at 5 Hz) and at least the first future point; ``(E,)`` indices into the sample rows."""
+    step = tracks.decimation
+    hist = (SPEC.n_hist - 1) * step
+    s_agent, s_frame = samples.agent, samples.frame
     is_ego = (s_frame - tracks.first_frame[s_agent] >= hist) & (
         tracks.last_frame[s_agent] - s_frame >= step
     )
-    ego = np.nonzero(is_ego)[0]  # indices into the sample rows
-    if len(ego) == 0:
-        return _empty_index(lane_grid)
+    return np.nonzero(is_ego)[0]  # indices into the sample rows
 
-    # Sort sample rows by one float key (frame, lane, y); a margin of one lane on each
-    # side keeps lane +-1 lookups inside their frame's key range.
-    fidx = (s_frame - frame0) // stride
+
+def _search_keys(samples: _SampleRows, frame0: int, stride: int) -> _SearchKeys:
+    """Sort the sample rows by one float key (frame, lane, y), for range lookups."""
+    s_lane, s_y = samples.lane, samples.y
+    # A margin of one lane on each side keeps lane +-1 lookups inside their frame's range.
+    fidx = (samples.frame - frame0) // stride
     lane_min = int(s_lane.min()) - 1
     span = int(s_lane.max()) - lane_min + 2
     group = fidx * span + (s_lane - lane_min)
     y0 = float(s_y.min())
-    big = 2.0 ** np.ceil(np.log2(float(s_y.max()) - y0 + 2 * half + 2.0))
+    big = 2.0 ** np.ceil(np.log2(float(s_y.max()) - y0 + 2 * samples.half + 2.0))
     key = group * big + (s_y - y0)
     order = np.argsort(key, kind="stable")
     skey = key[order]
+    return _SearchKeys(fidx, group, y0, big, order, skey)
 
-    margin = half + 1e-3
+
+def _candidate_pairs(
+    samples: _SampleRows, keys: _SearchKeys, ego: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (ego, sample row) pair within ``half`` (+1 mm) along ``y`` in the ego's lane
+    and the lanes either side (its own "lane" only without a lane grid), the ego itself
+    included; ``(K,)`` ego and ``(K,)`` candidate sample rows."""
+    margin = samples.half + 1e-3
     lo_all, hi_all, ego_all = [], [], []
-    for d in (-1, 0, 1) if lane_grid else (0,):
-        q = (group[ego] + d) * big + (s_y[ego] - y0)
-        lo_all.append(np.searchsorted(skey, q - margin, side="left"))
-        hi_all.append(np.searchsorted(skey, q + margin, side="right"))
+    for d in (-1, 0, 1) if samples.lane_grid else (0,):
+        q = (keys.group[ego] + d) * keys.big + (samples.y[ego] - keys.y0)
+        lo_all.append(np.searchsorted(keys.skey, q - margin, side="left"))
+        hi_all.append(np.searchsorted(keys.skey, q + margin, side="right"))
         ego_all.append(ego)
     lo, hi, pe = np.concatenate(lo_all), np.concatenate(hi_all), np.concatenate(ego_all)
     counts = hi - lo
     starts = np.cumsum(counts) - counts
     pair_ego = np.repeat(pe, counts)
     pair_pos = np.arange(int(counts.sum())) - np.repeat(starts - lo, counts)
-    cand = order[pair_pos]
-    if lane_grid:
+    return pair_ego, keys.order[pair_pos]
+
+
+def _neighbours(
+    samples: _SampleRows, fidx: np.ndarray, pair_ego: np.ndarray, cand: np.ndarray
+) -> _Pairs:
+    """The candidate pairs that are neighbours: another agent at the same time, in the
+    ego's grid (with its cell) or within the radius."""
+    s_lane, s_y, half = samples.lane, samples.y, samples.half
+    if samples.lane_grid:
         cell = grid_cell(s_lane[cand] - s_lane[pair_ego], s_y[cand] - s_y[pair_ego])
         near = cell >= 0
     else:
+        s_lat: np.ndarray = samples.lat  # type: ignore[assignment]  # set without lanes
         d2 = (s_y[cand] - s_y[pair_ego]) ** 2 + (s_lat[cand] - s_lat[pair_ego]) ** 2
         near = d2 <= half * half
         cell = np.full(len(cand), -1, dtype=np.int64)
     ok = (cand != pair_ego) & near & (fidx[cand] == fidx[pair_ego])
-    pair_ego, cand, cell = pair_ego[ok], cand[ok], cell[ok]
+    return _Pairs(pair_ego[ok], cand[ok], cell[ok])
 
-    # Windows in (time, ego agent_id) order; rows: ego, then by (cell, agent_id).
+
+def _ordered_index(
+    tracks: PeriodTracks,
+    samples: _SampleRows,
+    fidx: np.ndarray,
+    ego: np.ndarray,
+    pairs: _Pairs,
+) -> SampleIndex:
+    """The index: windows in (time, ego agent_id) order; rows: ego, then by (cell,
+    agent_id)."""
+    s_agent = samples.agent
+    pair_ego, cand, cell = pairs
     aid = tracks.agent_id
     w_order = np.lexsort((aid[s_agent[ego]], fidx[ego]))
     ego = ego[w_order]
-    win_of_sample = np.full(len(srow), -1, dtype=np.int64)
+    win_of_sample = np.full(len(samples.row), -1, dtype=np.int64)
     win_of_sample[ego] = np.arange(len(ego))
     r_win = np.concatenate([np.arange(len(ego)), win_of_sample[pair_ego]])
     r_sample = np.concatenate([ego, cand])
@@ -241,12 +355,12 @@ def sample_index(
     ptr = np.zeros(len(ego) + 1, dtype=np.int64)
     np.cumsum(np.bincount(r_win, minlength=len(ego)), out=ptr[1:])
     return SampleIndex(
-        t_obs=s_frame[ego].astype(np.int64),
+        t_obs=samples.frame[ego].astype(np.int64),
         window_ptr=ptr,
         row_agent=s_agent[r_sample].astype(np.int64),
         row_cell=r_cell.astype(np.int8),
         part=tracks.part[s_agent[ego]].astype(np.int8),
-        lane_grid=lane_grid,
+        lane_grid=samples.lane_grid,
     )
 
 

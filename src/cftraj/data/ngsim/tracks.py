@@ -19,7 +19,7 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -234,6 +234,62 @@ def _unit_hint(
     )
 
 
+class _Rows(NamedTuple):
+    """Rows of a period in (vehicle, frame) order, ``n`` of them.
+
+    Attributes:
+        source: ``(n,)`` int64 index of each row in the file (into ``raw``'s arrays).
+        vehicle_id: ``(n,)`` int64 source Vehicle_ID.
+        frame: ``(n,)`` int64 source Frame_ID.
+        xy: ``(n, 2)`` float64 metres (Local_X lateral, Local_Y longitudinal).
+    """
+
+    source: np.ndarray
+    vehicle_id: np.ndarray
+    frame: np.ndarray
+    xy: np.ndarray
+
+    def take(self, keep: np.ndarray) -> _Rows:
+        """The rows where ``keep`` (``(n,)`` bool) holds, in the same order."""
+        return _Rows(self.source[keep], self.vehicle_id[keep], self.frame[keep], self.xy[keep])
+
+
+class _Breaks(NamedTuple):
+    """Where the rows' tracks break, between each row and the next (``n - 1`` steps).
+
+    Attributes:
+        segment: ``(n,)`` int64 gap-free piece (0, 1, ...) of each row.
+        gaps: pieces ended by missing frames.
+        jumps: pieces ended by a step longer than ``max_jump_m``.
+        step: ``(n - 1,)`` float64 metres from each row to the next.
+        consecutive: ``(n - 1,)`` bool, the next row is the same vehicle one frame later.
+    """
+
+    segment: np.ndarray
+    gaps: int
+    jumps: int
+    step: np.ndarray
+    consecutive: np.ndarray
+
+
+class _Agents(NamedTuple):
+    """The kept pieces as agents (``A``) over the kept rows (``P``).
+
+    Attributes:
+        ptr: ``(A + 1,)`` int64 row ranges.
+        first_row: ``(A,)`` int64 each agent's first row (into the kept rows).
+        vehicle_id: ``(A,)`` int64 source Vehicle_ID.
+        agent_id: ``(A,)`` int64, unique in the period.
+        first_piece: ``(A,)`` bool, the agent is its vehicle's first kept piece.
+    """
+
+    ptr: np.ndarray
+    first_row: np.ndarray
+    vehicle_id: np.ndarray
+    agent_id: np.ndarray
+    first_piece: np.ndarray
+
+
 def clean_period(
     raw: RawPeriod,
     *,
@@ -256,78 +312,127 @@ def clean_period(
         steps), ``short_tracks`` / ``short_track_rows`` (dropped), ``vehicles``,
         ``vehicles_dropped`` (no track left), ``agents`` and ``rows_kept``.
     """
-    vid, frame = raw.vehicle_id, raw.frame
-    n = len(frame)
+    n = len(raw.frame)
     defects: dict[str, int] = {"rows_in": n + raw.rows_invalid, "rows_invalid": raw.rows_invalid}
-    if n == 0:
+    key = _vehicle_frame_key(raw)
+    rows, defects["duplicate_rows"] = _first_of_duplicates(raw, key)
+    all_vehicles = np.unique(rows.vehicle_id)
+    defects["vehicles"] = int(len(all_vehicles))
+
+    breaks = _track_breaks(rows, max_jump_m)
+    defects["gaps"] = breaks.gaps
+    defects["jumps"] = breaks.jumps
+    row_keep, defects["short_tracks"] = _long_segments(breaks.segment, min_track_frames)
+    defects["short_track_rows"] = int((~row_keep).sum())
+
+    kept, seg = rows.take(row_keep), breaks.segment[row_keep]
+    if len(kept.source) == 0:
+        hint = _unit_hint(breaks.step[breaks.consecutive], defects, max_jump_m, raw)
+        raise DataError(
+            f"{raw.source}: period {raw.name} has no track of at least {min_track_frames} "
+            f"frames after cleaning{hint}"
+        )
+    agents = _agents(kept, seg, all_vehicles)
+    defects["vehicles_dropped"] = int(len(all_vehicles) - agents.first_piece.sum())
+    defects["agents"] = int(len(agents.agent_id))
+    defects["rows_kept"] = int(len(kept.source))
+    return _period_tracks(raw, kept, agents, all_vehicles, split_method, defects)
+
+
+def _vehicle_frame_key(raw: RawPeriod) -> np.ndarray:
+    """``(n,)`` int64 key ordering the rows by (vehicle, frame), once the ids are checked to
+    be non-negative and small enough for the key not to overflow."""
+    vid, frame = raw.vehicle_id, raw.frame
+    if len(frame) == 0:
         raise DataError(f"{raw.source}: period {raw.name} has no valid rows")
     if frame.min() < 0 or vid.min() < 0:
         raise DataError(f"{raw.source}: negative Frame_ID or Vehicle_ID in period {raw.name}")
-    # One int64 key orders rows by (vehicle, frame); a stable sort keeps the file order
-    # among duplicates, so "first" means first in the file.
     frame_span = int(frame.max()) + 1
     if int(vid.max()) >= np.iinfo(np.int64).max // frame_span:
         raise DataError(f"{raw.source}: Vehicle_ID or Frame_ID too large in period {raw.name}")
-    key = vid * frame_span + frame
+    return vid * frame_span + frame
+
+
+def _first_of_duplicates(raw: RawPeriod, key: np.ndarray) -> tuple[_Rows, int]:
+    """The rows in (vehicle, frame) order with one row per key, and how many were dropped.
+
+    A stable sort keeps the file order among duplicates, so "first" means first in the
+    file.
+    """
+    n = len(key)
     order = np.argsort(key, kind="stable")
     key = key[order]
     keep = np.ones(n, dtype=bool)
     keep[1:] = key[1:] != key[:-1]
-    defects["duplicate_rows"] = int(n - keep.sum())
+    duplicates = int(n - keep.sum())
     order = order[keep]
-    vid, frame = vid[order], frame[order]
     xy = np.stack([raw.x[order], raw.y[order]], axis=1)
-    all_vehicles = np.unique(vid)
-    defects["vehicles"] = int(len(all_vehicles))
+    return _Rows(order, raw.vehicle_id[order], raw.frame[order], xy), duplicates
 
+
+def _track_breaks(rows: _Rows, max_jump_m: float) -> _Breaks:
+    """Cut the vehicles' tracks into gap-free pieces: a new piece starts at each vehicle's
+    first row, after missing frames (a gap) and after a step of more than ``max_jump_m``
+    metres between consecutive frames (a jump)."""
+    vid, frame, xy = rows.vehicle_id, rows.frame, rows.xy
     same = vid[1:] == vid[:-1]
     df = frame[1:] - frame[:-1]
     step = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
+    consecutive = same & (df == 1)
     gap = same & (df > 1)
-    jump = same & (df == 1) & (step > max_jump_m)
-    defects["gaps"] = int(gap.sum())
-    defects["jumps"] = int(jump.sum())
+    jump = consecutive & (step > max_jump_m)
     start = np.ones(len(vid), dtype=bool)
     start[1:] = ~same | gap | jump
     seg = np.cumsum(start) - 1
+    return _Breaks(seg, int(gap.sum()), int(jump.sum()), step, consecutive)
+
+
+def _long_segments(seg: np.ndarray, min_track_frames: int) -> tuple[np.ndarray, int]:
+    """``(n,)`` bool: rows of pieces at least ``min_track_frames`` long; and how many
+    pieces are shorter (dropped)."""
     seg_len = np.bincount(seg)
     long_seg = seg_len >= min_track_frames
-    defects["short_tracks"] = int((~long_seg).sum())
-    row_keep = long_seg[seg]
-    defects["short_track_rows"] = int((~row_keep).sum())
+    return long_seg[seg], int((~long_seg).sum())
 
-    rows = order[row_keep]
-    vid, frame, xy, seg = vid[row_keep], frame[row_keep], xy[row_keep], seg[row_keep]
-    if len(rows) == 0:
-        raise DataError(
-            f"{raw.source}: period {raw.name} has no track of at least {min_track_frames} "
-            f"frames after cleaning{_unit_hint(step[same & (df == 1)], defects, max_jump_m, raw)}"
-        )
+
+def _agents(kept: _Rows, seg: np.ndarray, all_vehicles: np.ndarray) -> _Agents:
+    """One agent per kept piece.  A vehicle's first kept piece keeps its Vehicle_ID as
+    ``agent_id``; later pieces are numbered on from the period's largest vehicle id."""
     seg_start = np.nonzero(np.concatenate([[True], seg[1:] != seg[:-1]]))[0]
-    ptr = np.concatenate([seg_start, [len(rows)]]).astype(np.int64)
-    a_vid = vid[seg_start]
+    ptr = np.concatenate([seg_start, [len(kept.source)]]).astype(np.int64)
+    a_vid = kept.vehicle_id[seg_start]
     first_piece = np.concatenate([[True], a_vid[1:] != a_vid[:-1]])
     extra_id = int(all_vehicles.max()) + np.cumsum(~first_piece)
     agent_id = np.where(first_piece, a_vid, extra_id).astype(np.int64)
-    defects["vehicles_dropped"] = int(len(all_vehicles) - first_piece.sum())
-    defects["agents"] = int(len(agent_id))
-    defects["rows_kept"] = int(len(rows))
+    return _Agents(ptr, seg_start, a_vid, agent_id, first_piece)
 
+
+def _period_tracks(
+    raw: RawPeriod,
+    kept: _Rows,
+    agents: _Agents,
+    all_vehicles: np.ndarray,
+    split_method: str,
+    defects: dict[str, int],
+) -> PeriodTracks:
+    """The tracks: per-row values of the kept rows, per-agent values of each agent's
+    first row, and each agent's part (its vehicle's, see :func:`assign_parts`)."""
+    rows = kept.source
     parts_of_vehicle = assign_parts(raw.name, all_vehicles, split_method)
-    part = parts_of_vehicle[np.searchsorted(all_vehicles, a_vid)]
-    first_rows = rows[seg_start]
+    part = parts_of_vehicle[np.searchsorted(all_vehicles, agents.vehicle_id)]
+    first_rows = rows[agents.first_row]
     extent = np.stack([raw.length[first_rows], raw.width[first_rows]], axis=1).astype(np.float32)
     per_row = lambda a: None if a is None else a[rows]  # noqa: E731
     return PeriodTracks(
         name=raw.name,
-        frame=frame,
-        xy=xy,
-        vel=track_velocity(xy, ptr, raw.dt),
+        frame=kept.frame,
+        xy=kept.xy,
+        vel=track_velocity(kept.xy, agents.ptr, raw.dt),
         lane=raw.lane[rows].astype(np.int16),
-        agent_ptr=ptr,
-        agent_id=agent_id,
-        vehicle_id=a_vid.astype(np.int64),
-        first_frame=frame[seg_start],
+        agent_ptr=agents.ptr,
+        agent_id=agents.agent_id,
+        vehicle_id=agents.vehicle_id.astype(np.int64),
+        first_frame=kept.frame[agents.first_row],
         extent=extent,
         v_class=raw.v_class[first_rows].astype(np.int8),
         part=part.astype(np.int8),
