@@ -162,3 +162,30 @@ def test_the_sampling_check_catches_each_way_of_setting() -> None:
     assert len(sampling_assignments(bad)) == 7  # the tuple assigns two
     fine = "sampling = SamplingConfig()\nupdate(p, samples=3)\nx = p.sampling.samples\n"
     assert sampling_assignments(fine) == []
+
+
+# -- functions that fit on a screen ----------------------------------------------------
+
+#: The longest a function in src/ may be, ``def`` line to last line.
+MAX_FUNCTION_LINES = 100
+
+
+def long_functions(source: str, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """``name (n lines, line L)`` of every function in ``source`` longer than ``limit``."""
+    return [
+        f"{node.name} ({node.end_lineno - node.lineno + 1} lines, line {node.lineno})"
+        for node in ast.walk(ast.parse(source))
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+        and node.end_lineno is not None
+        and node.end_lineno - node.lineno + 1 > limit
+    ]
+
+
+def test_no_function_in_src_is_longer_than_a_screen() -> None:
+    wrong = [
+        f"{module_name(path)}.{hit}"
+        for path in sorted(SRC.rglob("*.py"))
+        for hit in long_functions(path.read_text())
+    ]
+    assert not wrong, "cut into named steps:\n" + "\n".join(wrong)
+    assert long_functions("def f():\n" + "    x = 1\n" * 100) == ["f (101 lines, line 1)"]
