@@ -288,3 +288,78 @@ def test_selection_settings_reach_the_model_or_are_refused() -> None:
     with pytest.raises(CftrajError, match="cv has none"):
         set_selection(create_predictor("cv"), weight=1.0)
     set_selection(create_predictor("cv"))  # nothing asked, nothing refused
+
+
+def test_collision_recall_and_false_rate_against_a_direct_count() -> None:
+    """Hand-built windows whose agents each stand on one of a few spots 100 m apart, in
+    the truth and in the prediction: two agents collide exactly when they share a spot.
+    A direct loop over rows counts the recall and the false collisions."""
+    import numpy as np
+    import torch
+
+    from cftraj.evaluate import Evaluator
+    from cftraj.models.base import Prediction
+    from tests.models.components._batches import batch_from_rows
+
+    rng = np.random.default_rng(4)
+    counts = [int(c) for c in rng.integers(2, 6, size=40)]
+    n, f = sum(counts), 3
+    spots = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [100.0, 100.0], [200.0, 0.0]])
+    gt_spot, pred_spot = rng.integers(0, 5, size=n), rng.integers(0, 5, size=n)
+    hist = np.repeat(spots[gt_spot][:, None], 2, axis=1) + [[-1.0, 0.0], [0.0, 0.0]]
+    valid = np.ones((n, 2), dtype=bool)
+    valid[rng.random(n) < 0.2, 0] = False  # not focal: scored against, not scored
+    batch = batch_from_rows(hist, counts, hist_valid=valid, n_fut=f)
+    batch.fut = torch.as_tensor(np.repeat(spots[gt_spot][:, None], f, axis=1), dtype=torch.float32)
+    pred = torch.as_tensor(np.repeat(spots[pred_spot][:, None], f, axis=1), dtype=torch.float32)
+    ev = Evaluator(f, 0.4, (1.2,), CollisionGeometry("circle", 0.1))
+    ev.update(batch, Prediction(mean=pred))
+    m = ev.compute()
+
+    window = batch.window.numpy()
+    focal = batch.focal.numpy()
+    expected = {}
+    for kind, mine, theirs in (
+        ("pred_pred", pred_spot, pred_spot),
+        ("pred_gt", pred_spot, gt_spot),
+    ):
+        true = caught = false = scored = 0
+        for i in range(n):
+            if not focal[i]:
+                continue
+            others = [j for j in range(n) if j != i and window[j] == window[i]]
+            truly = any(gt_spot[j] == gt_spot[i] for j in others)
+            predicted = any(theirs[j] == mine[i] for j in others)
+            scored += 1
+            true += truly
+            caught += truly and predicted
+            false += predicted and not truly
+        expected[kind] = (scored, true, caught, false)
+        assert m["collision_counts"][kind] == dict(zip(("agents", "true", "caught", "false"),
+                                                       expected[kind], strict=True))  # fmt: skip
+        assert m["collision_recall"][kind] == pytest.approx(caught / true)
+        assert m["collision_false_rate"][kind] == pytest.approx(false / scored)
+    assert 0 < expected["pred_pred"][2] < expected["pred_pred"][1]  # the test can tell
+
+
+def test_the_average_pools_collision_recall_over_splits() -> None:
+    def entry(split: str, true: int, caught: int, false: int, agents: int) -> dict:
+        counts = {"agents": agents, "true": true, "caught": caught, "false": false}
+        metrics = {
+            "ade": 1.0,
+            "collision_recall": {"pred_pred": caught / true if true else None},
+            "collision_false_rate": {"pred_pred": false / agents},
+            "collision_counts": {"pred_pred": counts},
+        }
+        return {"model": "m", "dataset": "d", "split": split, "n_trajectories": agents,
+                "metrics": metrics}  # fmt: skip
+
+    # The highway has no true collision: its recall is undefined, the pool's is not.
+    avg = average_results([entry("highway", 0, 0, 5, 100), entry("local", 4, 1, 2, 50)])
+    m = avg["metrics"]
+    assert m["collision_recall"] == {"pred_pred": 1 / 4}
+    assert m["collision_false_rate"] == {"pred_pred": pytest.approx(7 / 150)}
+    assert m["collision_counts"]["pred_pred"] == {"agents": 150, "true": 4, "caught": 1,
+                                                   "false": 7}  # fmt: skip
+    none = average_results([entry("a", 0, 0, 1, 10), entry("b", 0, 0, 0, 10)])
+    assert none["metrics"]["collision_recall"] == {"pred_pred": None}

@@ -6,13 +6,24 @@ The result follows one JSON schema used by ``cftraj evaluate`` and every report:
      "metrics": {"ade", "fde", "rmse": {"1.0": ...}, "nll", "min_ade", "min_fde",
                  "joint_min_ade", "joint_min_fde",
                  "collision_rate": {"pred_pred", "pred_gt", "gt"},
+                 "collision_recall": {"pred_pred", "pred_gt"},
+                 "collision_false_rate": {"pred_pred", "pred_gt"},
+                 "collision_counts": {"pred_pred": {"agents", "true", "caught", "false"},
+                                      "pred_gt": {...}},
                  "collision_rate_best_of_k": {...},
                  "collision_rate_samples": {"pred_pred"},
                  "collision_rate_joint_best": {"pred_pred"}}}
 
 Displacements are metres; collision rates are fractions (0..1) of the evaluated
-(agent, window) trajectories; NLL is nats per (agent, step).  Keys that do not apply
-(NLL for a point predictor, best-of-k without samples) are omitted.
+(agent, window) trajectories; ``collision_recall`` is, of the trajectories whose true
+future collides (the ``gt`` kind), the fraction whose prediction collides too
+(``pred_pred``: with the other predictions; ``pred_gt``: with the others' true futures),
+null where none truly collides; ``collision_false_rate`` the fraction of all evaluated
+trajectories whose prediction collides while their true future does not;
+``collision_counts`` holds the counts behind both, so that an average over splits pools
+their trajectories (:func:`cftraj.results.average_results`); NLL is nats per (agent,
+step).  Keys that do not apply (NLL for a point predictor, best-of-k without samples)
+are omitted.
 ``collision_rate_best_of_k`` (models with samples) checks every agent's per-agent
 best-of-k sample (lowest ADE) instead of its mean prediction.  ``joint_min_ade`` /
 ``joint_min_fde`` choose one sample per window (Social-GAN's evaluation);
@@ -40,6 +51,7 @@ from cftraj.errors import CftrajError, DataError
 from cftraj.metrics import (
     ADE,
     FDE,
+    CollisionConfusion,
     CollisionRate,
     GaussianNLL,
     JointMinADE,
@@ -56,9 +68,12 @@ from cftraj.metrics import (
 )
 from cftraj.models.base import Prediction, Predictor, check_prediction
 from cftraj.models.components import sample_collisions
+from cftraj.results import collision_rates_of_counts
 from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES, update
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
+#: The kinds whose collisions are a prediction's (``gt`` is the reference).
+PREDICTED_KINDS = ("pred_pred", "pred_gt")
 
 
 def iter_batches(ws: WindowSet, batch_size: int) -> Iterator[SceneBatch]:
@@ -144,6 +159,8 @@ class Evaluator:
         # window's joint-best sample (the one the joint minADE keeps).
         self.collisions_samples, self.collisions_joint_best = CollisionRate(), CollisionRate()
         self.collisions = {k: CollisionRate() for k in COLLISION_KINDS}
+        # How the prediction's collisions meet the true ones, by kind of prediction.
+        self.confusion = {k: CollisionConfusion() for k in PREDICTED_KINDS}
         self.collisions_best = {k: CollisionRate() for k in COLLISION_KINDS}
         self.n_trajectories = 0
         self.has_gaussian = self.has_samples = False
@@ -174,10 +191,13 @@ class Evaluator:
             self._update_joint(batch, prediction.samples)
         # Each row's first collision once; every horizon's rate follows from it.
         n_fut = mean.shape[1]
-        for kind, first in first_collisions(batch, mean, self.geometry).items():
+        firsts = first_collisions(batch, mean, self.geometry)
+        for kind, first in firsts.items():
             self.collisions[kind].update(first < n_fut, f)
             for h, k in self.collision_steps.items():
                 self.collisions_at[h][kind].update(first < k, f)
+        for kind in PREDICTED_KINDS:
+            self.confusion[kind].update(firsts[kind] < n_fut, firsts["gt"] < n_fut, f)
 
     def _update_joint(self, batch: SceneBatch, samples: Tensor) -> None:
         """Joint best-of-K over each window's focal rows, and the joint samples'
@@ -224,6 +244,9 @@ class Evaluator:
                 "pred_pred": _num(self.collisions_joint_best.compute())
             }
         metrics["collision_rate"] = {k: _num(m.compute()) for k, m in self.collisions.items()}
+        counts = {k: c.counts() for k, c in self.confusion.items()}
+        metrics.update(collision_rates_of_counts(counts))
+        metrics["collision_counts"] = counts
         if self.collisions_at:
             metrics["collision_rate_at"] = {
                 h: {k: _num(m.compute()) for k, m in rates.items()}

@@ -17,12 +17,31 @@ from cftraj.data.registry import DATASETS
 
 Entry = dict[str, Any]
 
-__all__ = ["Entry", "aggregate", "average_results", "metric", "with_averages"]
+__all__ = [
+    "Entry",
+    "aggregate",
+    "average_results",
+    "collision_rates_of_counts",
+    "metric",
+    "with_averages",
+]
+
+
+def collision_rates_of_counts(counts: dict[str, dict[str, int]]) -> dict[str, dict[str, Any]]:
+    """``collision_recall`` and ``collision_false_rate`` per kind of prediction from the
+    ``collision_counts`` behind them (``agents``, ``true``, ``caught``, ``false``): the
+    recall None where no agent truly collides, the false rate None where none was
+    scored."""
+    recall = {k: c["caught"] / c["true"] if c["true"] else None for k, c in counts.items()}
+    false = {k: c["false"] / c["agents"] if c["agents"] else None for k, c in counts.items()}
+    return {"collision_recall": recall, "collision_false_rate": false}
 
 
 def average_results(entries: Sequence[dict[str, Any]], split: str = "average") -> dict[str, Any]:
     """Unweighted mean over splits of every metric (the ETH/UCY convention: the average
-    of the five scenes' numbers); ``n_trajectories`` is the total."""
+    of the five scenes' numbers), but the collision recall and false-collision rate,
+    which pool the splits' trajectories (their ``collision_counts`` summed);
+    ``n_trajectories`` is the total."""
 
     def mean_of(values: list[Any]) -> Any:
         if all(isinstance(v, dict) for v in values):
@@ -36,12 +55,22 @@ def average_results(entries: Sequence[dict[str, Any]], split: str = "average") -
         return float(np.mean(nums))
 
     first = entries[0]
+    metrics = mean_of([e["metrics"] for e in entries])
+    if all("collision_counts" in e["metrics"] for e in entries):
+        # Recall and false rate pool the splits' trajectories: a split without a true
+        # collision (the highway) has no recall to average.
+        counts = [e["metrics"]["collision_counts"] for e in entries]
+        pooled = {
+            kind: {key: int(sum(c[kind][key] for c in counts)) for key in counts[0][kind]}
+            for kind in counts[0]
+        }
+        metrics.update(collision_rates_of_counts(pooled), collision_counts=pooled)
     return {
         "model": first["model"],
         "dataset": first["dataset"],
         "split": split,
         "n_trajectories": int(sum(e["n_trajectories"] for e in entries)),
-        "metrics": mean_of([e["metrics"] for e in entries]),
+        "metrics": metrics,
     }
 
 

@@ -68,9 +68,13 @@ def test_cli_and_api_load_the_packaged_weights(tmp_path: Path) -> None:
         cftraj.load_predictor("cv", pretrained=True)
 
 
+#: Metrics the evaluation gained after the packaged models' checks were recorded.
+ADDED_SINCE = {"collision_recall", "collision_false_rate", "collision_counts"}
+
+
 def _close(got: object, want: object, path: str = "") -> None:
     if isinstance(want, dict):
-        assert isinstance(got, dict) and set(got) == set(want), path
+        assert isinstance(got, dict) and set(got) - ADDED_SINCE == set(want), path
         for k in want:
             _close(got[k], want[k], f"{path}.{k}")
     elif isinstance(want, float):

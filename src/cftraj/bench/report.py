@@ -137,7 +137,33 @@ def _collision_tables(scope: _Scope) -> list[tuple[str, str]]:
                 ),
             )
         )
+    if any("collision_recall" in e["metrics"] for e in entries):
+        out.append(_collision_recall_table(scope))
     return out
+
+
+def _collision_recall_table(scope: _Scope) -> tuple[str, str]:
+    """Of the trajectories whose true future collides, the fraction whose prediction
+    collides too (recall), and the predicted collisions the truth does not have (false,
+    % of all trajectories), pred-pred and pred-gt; the average pools its splits'
+    trajectories."""
+    split = scope.avg_split()
+    cols = {
+        "recall pred-pred": ("collision_recall", "pred_pred", 1.0),
+        "recall pred-gt": ("collision_recall", "pred_gt", 1.0),
+        "false pred-pred (%)": ("collision_false_rate", "pred_pred", 100.0),
+        "false pred-gt (%)": ("collision_false_rate", "pred_gt", 100.0),
+    }
+    aggs = {c: aggregate(scope.entries, key, kind, scale=s) for c, (key, kind, s) in cols.items()}
+    table = markdown_table(
+        scope.models,
+        list(cols),
+        lambda r, c: aggs[c].get((r, split)),
+        row_title="model",
+        digits=2,
+        best=None,  # recall is better high, false collisions low
+    )
+    return f"Collision recall and false collisions ({split})", table
 
 
 def _rmse_tables(scope: _Scope) -> list[tuple[str, str]]:

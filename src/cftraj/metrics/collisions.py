@@ -510,3 +510,37 @@ def collision_rate(colliding: Tensor, focal: Tensor | None = None) -> tuple[Tens
         )
     focal = mask_or_all("focal", focal, colliding.shape, colliding)
     return (colliding & focal).sum(), focal.sum()
+
+
+def collision_confusion(
+    predicted: Tensor, true: Tensor, focal: Tensor | None = None
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Counts behind a collision recall and a false-collision rate: how the agents whose
+    prediction collides (``predicted``) meet those whose true future collides (``true``).
+
+    Returned as counts, not ratios, so batches and splits combine exactly:
+    ``recall = n_caught / n_true`` (of the truly colliding agents, those whose
+    prediction collides too; undefined where none truly collides) and
+    ``false_rate = n_false / n_agents`` (of all scored agents, those whose prediction
+    collides while their true future does not).
+
+    Args:
+        predicted: ``(..., N)`` bool, e.g. a prediction's collisions with the other
+            predictions (pred-pred) or with the others' true futures (pred-gt).
+        true: ``(..., N)`` bool, the true futures' own collisions.
+        focal: ``(..., N)`` bool, the agents scored; ``None`` means every agent.
+
+    Returns:
+        ``n_agents``, ``n_true``, ``n_caught``, ``n_false``: int64 scalars.
+    """
+    for name, x in (("predicted", predicted), ("true", true)):
+        if not isinstance(x, Tensor) or x.dtype != torch.bool:
+            raise ValueError(f"{name} must be a bool tensor, got {getattr(x, 'dtype', type(x))}")
+    if predicted.shape != true.shape:
+        raise ValueError(
+            f"predicted {shape_str(predicted)} and true {shape_str(true)} must have one shape"
+        )
+    focal = mask_or_all("focal", focal, predicted.shape, predicted)
+    true = true & focal
+    predicted = predicted & focal
+    return focal.sum(), true.sum(), (predicted & true).sum(), (predicted & ~true).sum()

@@ -15,7 +15,7 @@ from torch import Tensor
 from torchmetrics import Metric
 
 from cftraj.metrics._checks import check_positive_int
-from cftraj.metrics.collisions import collision_rate
+from cftraj.metrics.collisions import collision_confusion, collision_rate
 from cftraj.metrics.displacement import (
     ade_per_agent,
     fde_per_agent,
@@ -31,6 +31,7 @@ from cftraj.metrics.nll import masked_nll_sum
 __all__ = [
     "ADE",
     "FDE",
+    "CollisionConfusion",
     "CollisionRate",
     "GaussianNLL",
     "JointMinADE",
@@ -202,3 +203,48 @@ class CollisionRate(Metric):
 
     def compute(self) -> Tensor:
         return self.n_colliding.to(torch.float64) / self.n_focal
+
+
+class CollisionConfusion(Metric):
+    """How predicted collisions meet true ones, over batches; see
+    :func:`collision_confusion`.
+
+    ``update(predicted (..., N) bool, true (..., N) bool, focal (..., N) bool | None)``;
+    ``compute()`` is ``{"recall", "false_rate"}``, float64 scalars (recall NaN where no
+    scored agent truly collides); ``counts()`` the integer counts behind them.
+    """
+
+    is_differentiable = False
+    full_state_update = False
+
+    n_agents: Tensor
+    n_true: Tensor
+    n_caught: Tensor
+    n_false: Tensor
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        for name in ("n_agents", "n_true", "n_caught", "n_false"):
+            self.add_state(name, default=torch.tensor(0), dist_reduce_fx="sum")
+
+    def update(self, predicted: Tensor, true: Tensor, focal: Tensor | None = None) -> None:
+        n_agents, n_true, n_caught, n_false = collision_confusion(predicted, true, focal)
+        self.n_agents += n_agents
+        self.n_true += n_true
+        self.n_caught += n_caught
+        self.n_false += n_false
+
+    def compute(self) -> dict[str, Tensor]:
+        return {
+            "recall": self.n_caught.to(torch.float64) / self.n_true,
+            "false_rate": self.n_false.to(torch.float64) / self.n_agents,
+        }
+
+    def counts(self) -> dict[str, int]:
+        """``agents``, ``true``, ``caught`` and ``false``: the sums so far."""
+        return {
+            "agents": int(self.n_agents),
+            "true": int(self.n_true),
+            "caught": int(self.n_caught),
+            "false": int(self.n_false),
+        }

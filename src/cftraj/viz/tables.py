@@ -18,7 +18,8 @@ def _fmt(v: Any, pct: bool = False) -> str:
 
 def results_table(entries: Sequence[dict[str, Any]]) -> Table:
     """One row per entry: ADE/FDE, RMSE per horizon, NLL, best-of-k per agent and joint
-    (one sample per window) with the joint samples' collision rate, collision rates (%)."""
+    (one sample per window) with the joint samples' collision rate, collision rates (%),
+    and the pred-pred collisions' recall of the true ones and false rate (%)."""
     horizons = sorted({h for e in entries for h in e["metrics"].get("rmse", {})}, key=float)
     has_nll = any("nll" in e["metrics"] for e in entries)
     has_k = any("min_ade" in e["metrics"] for e in entries)
@@ -33,7 +34,7 @@ def results_table(entries: Sequence[dict[str, Any]]) -> Table:
         table.add_column("minADE/minFDE", justify="right")
         table.add_column("joint min", justify="right")
         table.add_column("coll samples", justify="right")
-    for col in ("coll pred-pred", "coll pred-gt", "coll gt"):
+    for col in ("coll pred-pred", "coll pred-gt", "coll gt", "recall", "false"):
         table.add_column(col, justify="right")
     for e in entries:
         m = e["metrics"]
@@ -54,6 +55,8 @@ def results_table(entries: Sequence[dict[str, Any]]) -> Table:
             row.append(_fmt(m.get("collision_rate_samples", {}).get("pred_pred"), pct=True))
         cr = m.get("collision_rate", {})
         row += [_fmt(cr.get(k), pct=True) for k in ("pred_pred", "pred_gt", "gt")]
+        row.append(_fmt(m.get("collision_recall", {}).get("pred_pred")))
+        row.append(_fmt(m.get("collision_false_rate", {}).get("pred_pred"), pct=True))
         table.add_row(*row)
     return table
 
