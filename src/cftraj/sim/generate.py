@@ -40,6 +40,7 @@ from cftraj.sim.drivers import ATTRIBUTES
 from cftraj.sim.plan import DEFAULT_CLIPS, RunPlan, in_shard, make_plan, scenario_names
 from cftraj.sim.runner import Recording, simulate
 from cftraj.sim.scenarios import SCENARIOS, make_setup
+from cftraj.sim.workers import init_worker, run_in_worker
 
 # read_manifest is the format's: re-exported for the readers that look for it here.
 __all__ = [
@@ -274,12 +275,19 @@ def generate_dataset(
         # Longest runs first keeps the pool busy to the end.
         todo = sorted(todo, key=lambda p: (-p.duration * _cost(p.scenario), p.index))
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(todo)),
+            mp_context=ctx,
+            # Workers die with this process, removing their temporary folders.
+            initializer=init_worker,
+            initargs=(os.getpid(),),
+        )
+        with pool:
             # Ctrl-C signals the terminal's whole process group: the workers, started
             # (by submit, with spawn) while SIGINT is ignored, keep it ignored, so only
             # this process sees the interrupt, and no worker prints a traceback.
             with _sigint_ignored():
-                futures = [pool.submit(generate_run, p, out) for p in todo]
+                futures = [pool.submit(run_in_worker, generate_run, p, out) for p in todo]
             try:
                 for fut in as_completed(futures):
                     summaries.append(fut.result())
