@@ -1,8 +1,9 @@
 """The ``cftraj`` command line.
 
 Bad arguments or data end in one line on stderr (``cftraj: error: ...``) and exit
-code 2, never a traceback; Ctrl-C in ``cftraj: interrupted`` and exit code 130; input
-that is accepted but looks wrong in ``cftraj: warning: ...`` (once per message).
+code 2, never a traceback; Ctrl-C in ``cftraj: interrupted`` and exit code 130, SIGTERM
+the same way with exit code 143 (the shell's 128 + the signal); input that is accepted
+but looks wrong in ``cftraj: warning: ...`` (once per message).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import importlib
 import os
 import signal
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 from typing import NoReturn, TextIO
@@ -51,30 +53,60 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"cftraj.commands.{name}").add_parser(sub)
+    _threads_after_the_command(parser)
     return parser
 
 
-def exit_interrupted() -> NoReturn:
-    """End the process with exit code 130 after Ctrl-C, without the interpreter's
-    finalisation: a KeyboardInterrupt that passed through code a C extension ran during
-    its import (torch's) leaves CPython marked as interrupted even once caught, and
-    its normal exit then kills the process with SIGINT (-2) instead of returning 130."""
+def _threads_after_the_command(parser: argparse.ArgumentParser) -> None:
+    """``--threads`` after a command (``cftraj train ... --threads 2``) as well as
+    before it: each command's parser takes it too, setting it only where given."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for command in action.choices.values():
+                command.add_argument(
+                    "--threads", type=int, default=argparse.SUPPRESS, help=argparse.SUPPRESS
+                )
+                _threads_after_the_command(command)
+
+
+def max_threads() -> int:
+    """The most intra-op threads ``--threads`` takes: four per core of this machine."""
+    return 4 * (os.cpu_count() or 1)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds as Ctrl-C does (its
+    ``finally`` blocks and context managers run, temporary folders go)."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def exit_interrupted(code: int = 130) -> NoReturn:
+    """End the process with exit code ``code`` (130 after Ctrl-C, 143 after SIGTERM)
+    without the interpreter's finalisation: a KeyboardInterrupt that passed through code
+    a C extension ran during its import (torch's) leaves CPython marked as interrupted
+    even once caught, and its normal exit then kills the process with SIGINT (-2)
+    instead of returning the code."""
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(130)
+    os._exit(code)
 
 
 def entry() -> NoReturn:
     """The ``cftraj`` console script: :func:`main`, its code as the exit status."""
     code = main()
-    if code == 130:
-        exit_interrupted()
+    if code in (130, 143):
+        exit_interrupted(code)
     sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     # Ctrl-C can come at any moment, start-up and argument parsing included: every
     # command ends in one line and exit code 130 (the shell's 128 + SIGINT).
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("once", CftrajWarning)
@@ -85,6 +117,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
             warnings.showwarning = _show_warning
             return _main(argv)
+    except Terminated:
+        print("cftraj: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("cftraj: interrupted", file=sys.stderr)
         return 130
@@ -109,15 +144,18 @@ def _main(argv: Sequence[str] | None) -> int:
     _import_torch_whole()  # the commands import it anyway; first, and whole
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.threads < 1:
-        parser.error("--threads must be >= 1")
-    import torch
-
-    torch.set_num_threads(args.threads)
-    # Figures are written to files: no window, whatever display the shell has.  Only
-    # this entry point chooses; library users keep theirs.
-    os.environ.setdefault("MPLBACKEND", "Agg")
     try:
+        if not 1 <= args.threads <= max_threads():
+            raise CftrajError(
+                f"--threads must be from 1 to {max_threads()} (four per core of this "
+                f"machine), got {args.threads}"
+            )
+        import torch
+
+        torch.set_num_threads(args.threads)
+        # Figures are written to files: no window, whatever display the shell has.  Only
+        # this entry point chooses; library users keep theirs.
+        os.environ.setdefault("MPLBACKEND", "Agg")
         return int(args.func(args))
     except CftrajError as exc:
         print(f"cftraj: error: {exc}", file=sys.stderr)
