@@ -176,6 +176,33 @@ def test_output_equal_to_an_input_is_refused(tmp_path: Path) -> None:
     assert data.read_text() == "frame,agent_id,x,y\n"
 
 
+def test_an_output_inside_an_input_folder_is_refused_under_any_spelling(tmp_path: Path) -> None:
+    from cftraj.io import check_not_an_input, check_output_file, check_output_folder
+
+    run = tmp_path / "run"
+    (run / "logs").mkdir(parents=True)
+    weights = run / "model.safetensors"
+    weights.write_bytes(b"weights")
+    (tmp_path / "alias").symlink_to(run)
+    os.link(weights, tmp_path / "hardlink.bin")
+    spellings = [
+        weights,  # the input's own file
+        run / "logs" / "new.png",  # a new file inside it
+        tmp_path / "alias" / "model.safetensors",  # through a symbolic link
+        tmp_path / "x" / ".." / "run" / "metrics.csv",  # through ..
+        tmp_path / "hardlink.bin",  # the same file under another name
+    ]
+    for spelling in spellings:
+        with pytest.raises(CftrajError, match="input folder .*run.*replace what it reads"):
+            check_output_file(spelling, inputs=[None, run])
+    with pytest.raises(CftrajError, match="is the input folder"):
+        check_output_folder(tmp_path / "alias", inputs=[run])
+    check_output_folder(run / "bench", inputs=[run])  # new files beside the inputs
+    check_not_an_input(tmp_path / "elsewhere.json", [run, weights])  # fine
+    check_output_folder(tmp_path / "runs2", inputs=[run])  # a sibling is fine
+    assert weights.read_bytes() == b"weights"
+
+
 def test_output_file_paths_checked_before_the_work(tmp_path: Path) -> None:
     from cftraj.io import check_output_file
 

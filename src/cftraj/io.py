@@ -16,7 +16,7 @@ import re
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -272,53 +272,126 @@ def _probe_writable(folder: Path, what: Path) -> None:
     os.unlink(name)
 
 
-def _same_file(a: Path, b: Path) -> bool:
+#: The most files of an input folder searched for a hard link of the output.
+_MAX_LINK_SEARCH = 200_000
+
+
+def _inode(path: Path) -> tuple[int, int] | None:
     try:
-        return os.path.samefile(a, b)
+        st = os.stat(path)
     except OSError:
-        return False
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _is_within(path: str, folder: str) -> bool:
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def _linked_inside(out: Path, folder: Path) -> Path | None:
+    """A file in ``folder`` that is ``out`` under another name (a hard link), or None;
+    only searched when ``out`` is a file with more than one link."""
+    try:
+        st = os.stat(out)
+    except OSError:
+        return None
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink < 2:
+        return None
+    seen = 0
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            candidate = Path(root) / name
+            if _inode(candidate) == (st.st_dev, st.st_ino):
+                return candidate
+            seen += 1
+            if seen > _MAX_LINK_SEARCH:
+                return None
+    return None
+
+
+def check_not_an_input(
+    path: str | Path,
+    inputs: Sequence[str | Path | None],
+    what: str = "the output",
+    *,
+    inside: bool = True,
+) -> None:
+    """Refuse an output ``path`` that is, or (with ``inside``) is inside, one of
+    ``inputs`` (files or folders the command reads: data, a run folder, a checkpoint),
+    under any spelling: ``..``, symbolic links (both resolved) and hard links (the same
+    file).  ``None`` entries are skipped.  An output folder (``inside=False``) may lie
+    inside an input folder: its files are new ones beside the inputs, never in place of
+    them.
+
+    Raises:
+        CftrajError: naming the output, the input and what writing there would do.
+    """
+    path = Path(path)
+    out = os.path.realpath(path)
+    for inp in inputs:
+        if inp is None:
+            continue
+        src = Path(inp)
+        real = os.path.realpath(src)
+        same = _inode(path) is not None and _inode(path) == _inode(src)
+        if same or out == real or (inside and _is_within(out, real)):
+            noun = "folder" if src.is_dir() else "file"
+            kind = "is" if same or out == real else "is inside"
+            raise CftrajError(
+                f"{path}: {kind} the input {noun} {inp}, which the command reads; writing "
+                f"{what} there would replace what it reads: choose a path outside it"
+            )
+        if inside and src.is_dir() and (link := _linked_inside(path, src)) is not None:
+            raise CftrajError(
+                f"{path}: is a hard link of {link}, in the input folder {inp}; writing "
+                f"{what} there would replace what it reads: choose another path"
+            )
 
 
 def check_output_file(
     path: str | Path,
     *,
-    inputs: tuple[str | Path, ...] | list[str | Path] = (),
+    inputs: Sequence[str | Path | None] = (),
     need_bytes: int = 0,
     what: str = "the output",
 ) -> None:
     """Refuse, before any work, an output file path that would lose data or fail late.
 
     Refused: a path that exists and is not a regular file (a folder, FIFO, device,
-    socket or symbolic link: renaming would replace it), the same file as one of
-    ``inputs``, a path with a file among its folders, a folder that cannot be written
-    (tried with a temporary file), and a disk without ``need_bytes`` free.  Missing
-    folders are fine: :func:`atomic_path` creates them.
+    socket or symbolic link: renaming would replace it), a path that is or lies inside
+    one of ``inputs`` (:func:`check_not_an_input`), a path with a file among its
+    folders, a folder that cannot be written (tried with a temporary file), and a disk
+    without ``need_bytes`` free.  Missing folders are fine: :func:`atomic_path` creates
+    them.
 
     Raises:
         CftrajError: naming the path and what is wrong.
     """
     path = Path(path)
     _refuse_non_regular(path)
-    for inp in inputs:
-        if _same_file(path, Path(inp)):
-            raise CftrajError(
-                f"{path}: is the input file {inp}; writing the output there would replace "
-                "the input: choose another output path"
-            )
+    check_not_an_input(path, inputs, what)
     folder = _nearest_folder(path.parent, path)
     _probe_writable(folder, path)
     _check_space(path, folder, need_bytes, what)
 
 
-def check_output_folder(path: str | Path, need_bytes: int = 0, what: str = "the output") -> None:
+def check_output_folder(
+    path: str | Path,
+    need_bytes: int = 0,
+    what: str = "the output",
+    *,
+    inputs: Sequence[str | Path | None] = (),
+) -> None:
     """Refuse, before any work, an output folder that is a file (or a device...), that
-    lies under a file, or that cannot be written; and a disk without ``need_bytes``
-    free.  A missing folder is fine (the command creates it); nothing is created here.
+    lies under a file, that is one of ``inputs`` (:func:`check_not_an_input`), or that
+    cannot be written; and a disk without ``need_bytes`` free.  A missing folder is fine
+    (the command creates it); nothing is created here.
 
     Raises:
         CftrajError: naming the path and what is wrong.
     """
     path = Path(path)
+    check_not_an_input(path, inputs, what, inside=False)
     try:
         st = os.stat(path)
     except (FileNotFoundError, NotADirectoryError):

@@ -48,7 +48,7 @@ def base_args(tmp_path: Path, teacher_dir: Path, *extra: str) -> list[str]:
         "--dataset",
         "toy",
         "--data-dir",
-        str(tmp_path),
+        str(tmp_path / "teacher"),  # the toy dataset reads no files
         "--out",
         str(tmp_path / "fig.png"),
         *extra,

@@ -86,12 +86,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cftraj.bench.report import summary_lines, write_report
     from cftraj.bench.runner import ABLATIONS, Benchmark, Budget
+    from cftraj.commands._checks import check_accelerator
     from cftraj.io import check_output_folder
     from cftraj.progress import progress_bar
     from cftraj.results import with_averages
 
     out = args.out or Path(f"benchmark-{args.dataset}")
-    check_output_folder(out)
+    check_accelerator(args.accelerator)
+    check_output_folder(out, inputs=[args.data_dir])
     bench = Benchmark(
         dataset=args.dataset,
         data_dir=args.data_dir,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cftraj.commands._checks import check_device, model_inputs
 from cftraj.errors import CftrajError
 from cftraj.io import check_output_file, write_json_atomic
 from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES
@@ -129,8 +130,9 @@ def run(args: argparse.Namespace) -> int:
             )
     if args.batch_size < 1:
         raise CftrajError("--batch-size must be at least 1")
+    check_device(args.device)
     if args.out is not None:
-        check_output_file(args.out)
+        check_output_file(args.out, inputs=[args.data_dir, *model_inputs(args)])
     if not args.data_dir.exists():
         raise CftrajError(f"{args.data_dir}: no such file or folder")
     predictor = get_predictor(args.model, args.checkpoint, args.pretrained)
@@ -159,6 +161,6 @@ def run(args: argparse.Namespace) -> int:
     entries = with_averages(entries)
     print_results(entries)
     if args.out is not None:
-        write_json_atomic(args.out, entries if split == "all" else entries[0])
+        write_json_atomic(args.out, entries)  # always a list (one entry per split, average)
         print(f"wrote {args.out}")
     return 0

@@ -89,7 +89,7 @@ def _run_mixture(args: argparse.Namespace) -> int:
     from cftraj.models.teacher import Teacher, edge_targets
     from cftraj.viz.mixture import mixture_figure, save_figure
 
-    check_output_file(args.out)
+    check_output_file(args.out, inputs=[args.teacher, args.data_dir])
     info = get_dataset(args.dataset)
     split = args.split or info.default_split
     if split not in info.splits:
@@ -169,7 +169,7 @@ def _run_curves(args: argparse.Namespace) -> int:
     from cftraj.train.logs import read_curves
     from cftraj.viz.curves import plot_learning_curves
 
-    check_output_file(args.out)
+    check_output_file(args.out, inputs=args.runs)
     labels = args.labels.split(",") if args.labels else [r.name for r in args.runs]
     if len(labels) != len(args.runs):
         raise CftrajError(f"--labels gives {len(labels)} labels for {len(args.runs)} runs")

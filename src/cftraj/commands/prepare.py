@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dataset != "ngsim" and args.dataset not in _DRONE:  # pragma: no cover
         raise CftrajError(f"unknown dataset {args.dataset!r}")  # argparse restricts it
     need = int(PREPARED_PER_INPUT_BYTE * _input_bytes(args.input))
-    check_output_folder(args.out, need, "the prepared windows")
+    check_output_folder(args.out, need, "the prepared windows", inputs=args.input)
     remove_stale_temporaries(args.out)
     if args.dataset in _DRONE:
         return _run_drone(args)

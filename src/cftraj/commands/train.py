@@ -100,6 +100,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cftraj.commands._checks import check_accelerator
     from cftraj.config import merge, parse_overrides
     from cftraj.io import check_output_folder
     from cftraj.train.run import train
@@ -112,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
             overrides = merge(overrides, {"train": {key: getattr(args, key)}})
     if args.num_nodes < 1:
         raise CftrajError("--num-nodes must be >= 1")
-    check_output_folder(args.out)
+    check_accelerator(args.accelerator)
+    check_output_folder(args.out, inputs=[args.data_dir, args.teacher])
     out = train(
         args.model,
         args.dataset,
