@@ -181,24 +181,15 @@ def test_cli_train_and_evaluate_checkpoint(
         )
         == 0
     )
-    out = tmp_path / "r.json"
-    assert (
-        main(
-            [
-                "evaluate",
-                "--checkpoint",
-                str(run),
-                "--dataset",
-                "toy",
-                "--data-dir",
-                str(tmp_path),
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
-    res = json.loads(out.read_text())
+    out = tmp_path / "results" / "r.json"
+    args = ["evaluate", "--checkpoint", str(run), "--dataset", "toy", "--data-dir"]
+    # An output inside what the command reads is refused: the data, the run folder.
+    for inside in (tmp_path / "r.json", run / "model.safetensors"):
+        assert main([*args, str(tmp_path), "--out", str(inside)]) == 2
+        assert "which the command reads" in capsys.readouterr().err
+    (tmp_path / "data").mkdir()  # the toy dataset reads no files
+    assert main([*args, str(tmp_path / "data"), "--out", str(out)]) == 0
+    (res,) = json.loads(out.read_text())
     assert res["model"] == "v-lstm" and "nll" in res["metrics"]
     assert (
         main(["evaluate", "--model", "v-lstm", "--dataset", "toy", "--data-dir", str(tmp_path)])
@@ -307,3 +298,25 @@ def test_a_second_training_into_a_held_run_folder_is_refused(
     with pytest.raises(CftrajError, match="unknown split"):
         train("v-lstm", "toy", tmp_path, tmp_path / "bad", split="nope")
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_finished_run_of_another_model_or_split_is_refused_not_skipped(
+    vlstm_run: Path, tmp_path: Path, toy_dataset: DatasetInfo, capsys: pytest.CaptureFixture[str]
+) -> None:
+    kw = {
+        "overrides": {"train": {"max_epochs": 1, "val_every_steps": None, "batch_size": 16}},
+        "progress": False,
+    }
+    weights = (vlstm_run / "model.safetensors").read_bytes()
+    with pytest.raises(CftrajError, match=r"holds a different run \(v-lstm model.*model"):
+        train("cs-lstm", "toy", tmp_path, vlstm_run, **kw)
+    with pytest.raises(CftrajError, match="differs in data_dir"):
+        train("v-lstm", "toy", tmp_path / "other", vlstm_run, **kw)
+    assert (vlstm_run / "model.safetensors").read_bytes() == weights
+    # The same run, finished: nothing to do (a new budget is no new run).
+    capsys.readouterr()
+    assert train("v-lstm", "toy", tmp_path, vlstm_run, **kw) == vlstm_run
+    assert "already trained" in capsys.readouterr().out
+    more = {**kw, "overrides": {"train": {**kw["overrides"]["train"], "max_epochs": 3}}}
+    train("v-lstm", "toy", tmp_path, vlstm_run, **more)
+    assert "resuming" not in capsys.readouterr().out

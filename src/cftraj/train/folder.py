@@ -107,9 +107,11 @@ def as_today(saved: Any) -> Any:
     return out
 
 
-def check_same_run(out: Path, saved: Any, run_cfg: dict[str, Any]) -> None:
-    """Refuse to resume ``out`` with a different run's settings; a budget may differ
-    (and is reported)."""
+def check_same_run(
+    out: Path, saved: Any, run_cfg: dict[str, Any], *, resuming: bool = True
+) -> None:
+    """Refuse ``run_cfg`` for ``out`` where it holds a different run's settings; a
+    budget may differ (and is reported when ``resuming``)."""
 
     def without_budget(cfg: Any) -> Any:
         if not isinstance(cfg, dict) or not isinstance(cfg.get("train"), dict):
@@ -118,12 +120,18 @@ def check_same_run(out: Path, saved: Any, run_cfg: dict[str, Any]) -> None:
         return {**cfg, "train": train}
 
     if without_budget(saved) != without_budget(run_cfg):
+        differ = [
+            k
+            for k in ("model", "dataset", "split", "data_dir", "teacher", "model_config", "sample")
+            if not isinstance(saved, dict) or saved.get(k) != run_cfg.get(k)
+        ] or ["train"]
+        held = saved.get("model") if isinstance(saved, dict) else None
         raise CftrajError(
-            f"{out} holds a different run (its config.yaml differs beyond the budget); "
-            "use a new --out or delete the folder"
+            f"{out} holds a different run ({held or 'unknown'} model; its config.yaml "
+            f"differs in {', '.join(differ)}); use a new --out or delete the folder"
         )
     changed = [k for k in RESUMABLE_BUDGET if saved["train"].get(k) != run_cfg["train"].get(k)]
-    if changed:
+    if changed and resuming:
         text = ", ".join(
             f"{k} {saved['train'].get(k)} -> {run_cfg['train'].get(k)}" for k in changed
         )

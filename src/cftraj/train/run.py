@@ -123,12 +123,12 @@ def _job(
         "sample": cfg["sample"],
         "train": cfg["train"],
     }
-    if is_finished(out):
+    saved, finished = saved_config(out), is_finished(out)
+    if saved is not None:  # a finished run too: it must be this one
+        check_same_run(out, saved, run_cfg, resuming=not finished)
+    if finished:
         print(f"{out}: already trained (model.safetensors present); nothing to do")
         return None
-    saved = saved_config(out)
-    if saved is not None:
-        check_same_run(out, saved, run_cfg)
     return TrainJob(
         model=model,
         info=info,
