@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +17,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "model gives a Gaussian).",
     )
     p.add_argument("--checkpoint", type=Path, default=None, help="run folder of a trained model")
-    p.add_argument("--model", default=None, help="with --pretrained: a packaged model's name")
+    p.add_argument(
+        "--model",
+        default=None,
+        help="cv or cv-sampled, or with --pretrained a packaged model's name",
+    )
     p.add_argument(
         "--pretrained",
         action="store_true",
@@ -37,10 +42,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "consecutive frame ids; a frame id off that grid is an error)",
     )
     p.add_argument("--out", required=True, type=Path, help="predictions .csv or .parquet")
+    p.add_argument(
+        "--history",
+        type=float,
+        default=None,
+        help="seconds of history an untrained model (cv, cv-sampled) reads (default 3)",
+    )
+    p.add_argument(
+        "--horizon",
+        type=float,
+        default=None,
+        help="seconds an untrained model predicts (default 5); a trained one predicts its own",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from cftraj.commands._checks import model_inputs
     from cftraj.data.table import check_dt, load_tracks
     from cftraj.errors import CftrajError
     from cftraj.io import check_output_file
@@ -51,15 +69,46 @@ def run(args: argparse.Namespace) -> int:
     check_dt(args.dt, "--dt")
     if args.frame_step is not None and args.frame_step < 1:
         raise CftrajError(f"--frame-step must be >= 1, got {args.frame_step}")
-    check_output_file(args.out, inputs=[args.input])
-    if args.checkpoint is None and not args.pretrained:
-        raise CftrajError("give --checkpoint RUN_DIR, or --model NAME --pretrained")
+    check_output_file(args.out, inputs=[args.input, *model_inputs(args)])
+    if args.checkpoint is None and args.model is None:
+        raise CftrajError(
+            "give --checkpoint RUN_DIR, or --model NAME (--pretrained for a trained one)"
+        )
     predictor = get_predictor(args.model, args.checkpoint, args.pretrained)
-    if not isinstance(predictor, LearnedPredictor):
-        raise CftrajError(f"model {predictor.name!r} has no time step to read tracks at")
+    if isinstance(predictor, LearnedPredictor):
+        if args.history is not None or args.horizon is not None:
+            raise CftrajError(
+                f"--history and --horizon are for the untrained models (cv, cv-sampled); "
+                f"{predictor.name} reads its own ({predictor.context.n_hist} points, "
+                f"{predictor.context.n_fut} steps of {predictor.context.dt:g} s)"
+            )
+        spec = predictor.context.window
+    else:
+        spec = _untrained_window(args)
     scene = load_tracks(args.input, dt=args.dt, frame_step=args.frame_step)
-    c = predictor.context
-    ids, pred = predict_scene(predictor, scene, c.window)
-    write_predictions(prediction_table(ids, pred, c.dt), args.out)
-    print(f"predicted {len(ids)} agents x {c.n_fut} steps ({c.n_fut * c.dt:.1f} s) -> {args.out}")
+    ids, pred = predict_scene(predictor, scene, spec)
+    write_predictions(prediction_table(ids, pred, spec.dt), args.out)
+    print(
+        f"predicted {len(ids)} agents x {spec.n_fut} steps ({spec.n_fut * spec.dt:.1f} s) -> "
+        f"{args.out}"
+    )
     return 0
+
+
+def _untrained_window(args: argparse.Namespace) -> Any:
+    """The window of an untrained model (constant velocity): ``--history`` and
+    ``--horizon`` seconds at the input's ``--dt``."""
+    from cftraj.data.windows import WindowSpec
+    from cftraj.errors import CftrajError
+
+    history = 3.0 if args.history is None else args.history
+    horizon = 5.0 if args.horizon is None else args.horizon
+    for flag, value in (("--history", history), ("--horizon", horizon)):
+        if not (value >= args.dt and value <= 3600):
+            raise CftrajError(
+                f"{flag} must be from --dt ({args.dt:g}) to 3600 seconds, got {value}"
+            )
+    try:
+        return WindowSpec.from_seconds(history, horizon, args.dt)
+    except ValueError as exc:
+        raise CftrajError(f"--history/--horizon at --dt {args.dt:g}: {exc}") from None

@@ -53,6 +53,14 @@ class Predictor(ABC):
     def predict(self, batch: SceneBatch) -> Prediction:
         """Predict ``batch.fut.shape[1]`` future steps for every row of ``batch``."""
 
+    @property
+    def rows_independent(self) -> bool:
+        """Whether each row's prediction depends on that row alone (no pooling over
+        neighbours, no joint selection, no draws shared by a batch), so that a scene's
+        rows may be predicted in parts, and its cost grows with the agents, not their
+        square.  False unless a predictor says otherwise."""
+        return False
+
 
 def check_prediction(batch: SceneBatch, prediction: Prediction, model: str = "") -> None:
     """Refuse NaN/inf where predictions leave a model, naming the window and row.

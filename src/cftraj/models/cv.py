@@ -23,6 +23,10 @@ class ConstantVelocity(Predictor):
     predicted standing still: there is no displacement to extrapolate.
     """
 
+    @property
+    def rows_independent(self) -> bool:
+        return True
+
     def predict(self, batch: SceneBatch) -> Prediction:
         offsets = cv_offsets(batch, batch.fut.shape[1])
         return Prediction(mean=batch.hist[:, -1][:, None, :] + offsets)

@@ -132,6 +132,8 @@ def get_predictor(
     if pretrained:
         if checkpoint is not None or model is None:
             raise CftrajError("--pretrained takes --model NAME and no --checkpoint")
+        if model in REGISTRY and not is_trainable(model):
+            return create_predictor(model)  # nothing trained to load (cv, cv-sampled)
         return load_predictor(model, pretrained=True)
     if checkpoint is not None:
         predictor = load_predictor(checkpoint)

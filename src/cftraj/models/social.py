@@ -176,6 +176,12 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         if config.nce_weight > 0:
             self.nce = NCEHeads(self.context_dim)
 
+    @property
+    def rows_independent(self) -> bool:
+        """No pooling, no joint selection, no samples (their draws are the batch's)."""
+        sc = self.sampling
+        return self.config.pooling == "none" and sc.joint_samples == 0 and sc.samples == 0
+
     def to_scene(self, batch: SceneBatch, rel: Tensor, rows: Tensor | None = None) -> Tensor:
         """Decoder Gaussians ``(N, ..., F, 5)`` in the local frame → absolute scene
         metres, with the constant-velocity offsets added if ``residual``.  With
@@ -211,7 +217,11 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         context ``(R, context_dim)`` of ``rows`` (indices; all ``N`` rows if None).
         Every row is encoded either way: the pooled features read the neighbours'."""
         hidden = self.encoder(self.row_frame(batch).history(batch))
-        pairs = grid_pairs(batch, self.grid)
+        if self.config.pooling == "none":  # nothing to pool: no pairwise work at all
+            none = torch.zeros(0, dtype=torch.int64, device=hidden.device)
+            pairs = GridPairs(none, none, none)
+        else:
+            pairs = grid_pairs(batch, self.grid)
         if rows is None:
             social = self.pool(hidden, batch, pairs)
             return hidden, social, _cat(self.dyn(hidden), social)
