@@ -27,8 +27,8 @@ CTX = ModelContext(
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"samples": -1}, "samples and joint_samples must be >= 0"),
-        ({"joint_samples": -2}, "samples and joint_samples must be >= 0"),
+        ({"samples": -1}, "samples and joint_samples must be from 0 to 10,000"),
+        ({"joint_samples": -2}, "samples and joint_samples must be from 0 to 10,000"),
         ({"spread": 0.0}, "spread must be > 0"),
         ({"joint_spread": 0.0}, "joint_spread must be > 0"),
         ({"joint_collision_weight": -1.0}, "joint_collision_weight >= 0"),

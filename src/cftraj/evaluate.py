@@ -1,6 +1,9 @@
 """Evaluate a predictor on a window set: displacement errors, NLL and collision rates.
 
-The result follows one JSON schema used by ``cftraj evaluate`` and every report::
+The result follows one JSON schema used by ``cftraj evaluate`` and every report (a list
+of these entries in ``cftraj evaluate --out``, one per split and the average, whether
+one split was evaluated or several; earlier versions wrote one split's entry
+alone)::
 
     {"model", "dataset", "split", "n_trajectories",
      "metrics": {"ade", "fde", "rmse": {"1.0": ...}, "nll", "min_ade", "min_fde",
@@ -69,7 +72,7 @@ from cftraj.metrics import (
 from cftraj.models.base import Prediction, Predictor, check_prediction
 from cftraj.models.components import sample_collisions
 from cftraj.results import collision_rates_of_counts
-from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES, update
+from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES, MAX_SAMPLES, update
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 #: The kinds whose collisions are a prediction's (``gt`` is the reference).
@@ -280,11 +283,28 @@ def evaluate_windows(
     """
     ev = Evaluator(ws.spec.n_fut, ws.spec.dt, horizons, geometry, collision_horizons)
     for batch in iter_batches(ws, batch_size):
+        check_sample_memory(predictor, batch.num_rows, ws.spec.n_fut)
         batch = batch.to(device)
         ev.update(batch, _to_cpu(predictor.predict(batch)))
         if progress is not None:
             progress(batch.num_windows)
     return ev.n_trajectories, ev.compute()
+
+
+#: The most bytes the samples of one batch may take (with the copies the metrics make).
+MAX_SAMPLE_BYTES = 4e9
+
+
+def check_sample_memory(predictor: Predictor, rows: int, n_fut: int) -> None:
+    """Refuse, before the allocation, a batch whose samples alone would need more than
+    :data:`MAX_SAMPLE_BYTES` (K samples of every row and step, a few copies)."""
+    k = max(predictor.sampling.samples, predictor.sampling.joint_samples)
+    need = 4 * rows * k * n_fut * 2 * 4  # float32 (x, y), about four copies
+    if need > MAX_SAMPLE_BYTES:
+        raise CftrajError(
+            f"{k:,} samples of a batch's {rows:,} trajectories need about {need / 1e9:,.0f} "
+            f"GB; lower --samples or --batch-size (at most {MAX_SAMPLE_BYTES / 1e9:.0f} GB)"
+        )
 
 
 def _to_cpu(p: Prediction) -> Prediction:
@@ -301,8 +321,8 @@ def set_samples(predictor: Predictor, k: int | None) -> None:
     models without samples asked for, constant velocity), and ``None``, leave it."""
     if k is None:
         return
-    if k < 1:
-        raise CftrajError(f"--samples must be at least 1, got {k}")
+    if not 1 <= k <= MAX_SAMPLES:
+        raise CftrajError(f"--samples must be from 1 to {MAX_SAMPLES:,}, got {k:,}")
     if predictor.sampling.samples > 0 and "samples" in predictor.sampling_support.options:
         update(predictor, samples=k)
 

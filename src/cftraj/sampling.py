@@ -23,6 +23,7 @@ __all__ = [
     "DRAWS",
     "EVAL_MEANS",
     "EVAL_SHAPES",
+    "MAX_SAMPLES",
     "OLD_KEYS",
     "Coupling",
     "Draws",
@@ -43,6 +44,10 @@ Coupling = Literal["agent", "window"]
 EvalShape = Literal["gaussian", "polar", "polar-window"]
 #: The mean those samples are drawn around.
 EvalMean = Literal["selected", "network"]
+
+#: The most samples per row (K) or joint candidates a config asks for; beyond, the
+#: samples alone of one batch need tens of gigabytes.
+MAX_SAMPLES = 10_000
 
 DRAWS: tuple[str, ...] = get_args(Draws)
 COUPLINGS: tuple[str, ...] = get_args(Coupling)
@@ -97,9 +102,10 @@ class SamplingConfig:
     joint_spread: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.samples < 0 or self.joint_samples < 0:
+        if not (0 <= self.samples <= MAX_SAMPLES and 0 <= self.joint_samples <= MAX_SAMPLES):
             raise ValueError(
-                f"samples and joint_samples must be >= 0, got {self.samples}, {self.joint_samples}"
+                f"samples and joint_samples must be from 0 to {MAX_SAMPLES:,}, got "
+                f"{self.samples}, {self.joint_samples}"
             )
         if not self.spread > 0:
             raise ValueError(f"spread must be > 0, got {self.spread}")

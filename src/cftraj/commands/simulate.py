@@ -73,6 +73,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 #: Disk estimate per clip (tracks parquet + run JSON), measured on the default dataset
 #: (84 MB for 3,300 clips) with a margin of about 1.5x.
 BYTES_PER_CLIP = 40_000
+#: The most clips one command plans (40 GB on disk, days of simulation): planning costs
+#: time and memory in proportion, so a larger request is refused before it.
+MAX_CLIPS = 1_000_000
+#: Seeds are numpy SeedSequence entropy: non-negative, below 2**63.
+MAX_SEED = 2**63 - 1
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,6 +90,13 @@ def run(args: argparse.Namespace) -> int:
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
         raise CftrajError("--workers must be at least 1")
+    if not 1 <= args.clips <= MAX_CLIPS:
+        raise CftrajError(
+            f"--clips must be from 1 to {MAX_CLIPS:,} (about {MAX_CLIPS * BYTES_PER_CLIP / 1e9:.0f}"
+            f" GB), got {args.clips:,}; split a larger dataset by --seed"
+        )
+    if not 0 <= args.seed <= MAX_SEED:
+        raise CftrajError(f"--seed must be from 0 to 2**63 - 1, got {args.seed}")
     check_output_folder(args.out)
     # The plan is cheap: count the pending runs first so the bar knows its total.
     todo = pending_runs(args.out, args.clips, scenarios, args.seed, shard)
