@@ -212,7 +212,15 @@ def read_manifest(data_dir: str | Path) -> dict[str, Any]:
             else ""
         )
         raise DataError(f"{data_dir}: no manifest.json, not a complete synthetic dataset{hint}")
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not a cftraj synthetic dataset manifest: {exc}") from None
+    if not isinstance(data, dict):
+        raise DataError(
+            f"{path}: not a cftraj synthetic dataset manifest: expected a JSON object, got "
+            f"{type(data).__name__}"
+        )
     if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
         raise DataError(
             f"{path}: not a cftraj synthetic dataset manifest (version {FORMAT_VERSION})"

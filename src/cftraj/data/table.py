@@ -204,7 +204,7 @@ def validate_tracks(
     source = _Source(where, Path(str(where)), csv_header)
     df = _fold_column_names(df, where, required, optional_numeric)
     present = list(df.columns)
-    _check_required_columns(present, required, where)
+    _check_required_columns(present, [*required, *optional_numeric, "type"], required, where)
     out = pd.DataFrame(index=df.index)
     for col in [*required, *[c for c in optional_numeric if c in present]]:
         out[col] = _numeric_column(df[col], col, source)
@@ -240,21 +240,42 @@ def _fold_column_names(
     return df.rename(columns=rename)
 
 
-def _check_required_columns(present: list[str], required: Sequence[str], where: str | Path) -> None:
+def _check_required_columns(
+    present: list[str], known: Sequence[str], required: Sequence[str], where: str | Path
+) -> None:
     """Every required column among the (folded) names ``present``; a near miss is
-    suggested, as a misspelt header is the usual cause.
+    suggested, as a misspelt header is the usual cause (never a column that is another
+    ``known`` one, which is no misspelling), and a header that is one column holding
+    a delimiter names the delimiter.
 
     Raises:
         DataError: the first required column missing, with the columns found.
     """
     for col in required:
         if col not in present:
-            close = difflib.get_close_matches(col, present, n=1, cutoff=0.6)
+            spare = [c for c in present if c not in known]
+            close = difflib.get_close_matches(col, spare, n=1, cutoff=0.6)
             hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint += delimiter_hint(present)
             raise DataError(
                 f"{where}: missing required column {col!r} (columns found: "
                 f"{', '.join(map(str, present))}){hint}"
             )
+
+
+def delimiter_hint(columns: Sequence[object]) -> str:
+    """A hint where a table read as comma-separated came out as one column whose name
+    holds another delimiter (``frame;agent_id;x;y``), else ''."""
+    if len(columns) != 1:
+        return ""
+    name = str(columns[0])
+    for sep, word in ((";", "semicolon"), ("\t", "tab"), ("|", "bar"), (" ", "space")):
+        if sep in name.strip():
+            return (
+                f"; the header is one column with {word}s in it: the file looks "
+                f"{word}-separated, and cftraj reads comma-separated .csv (tab-separated .tsv)"
+            )
+    return ""
 
 
 def _numeric_column(raw: pd.Series, col: str, source: _Source) -> np.ndarray:

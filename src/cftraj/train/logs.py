@@ -43,6 +43,19 @@ def _num(text: str | None) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def _metric_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of one ``metrics.csv``, or a :class:`CftrajError` naming the file when it
+    is no CSV text (binary, not UTF-8)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return [{str(k): str(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise CftrajError(
+            f"{path}: not a metrics.csv cftraj wrote (not CSV text: {exc}); was the run "
+            "folder's log replaced?"
+        ) from None
+
+
 def read_curves(run: str | Path) -> Curves:
     """The curves of run folder ``run``, its attempts joined (where two attempts logged
     the same step, the later one's value is kept: a resume repeats steps it lost)."""
@@ -55,21 +68,20 @@ def read_curves(run: str | Path) -> Curves:
     train: dict[str, dict[int, tuple[float, float]]] = {}
     val: dict[str, dict[int, tuple[float, float]]] = {}
     for path in files:
-        with open(path, newline="") as fh:
-            for row in csv.DictReader(fh):
-                step = _num(row.get("step"))
-                if step is None:
+        for row in _metric_rows(path):
+            step = _num(row.get("step"))
+            if step is None:
+                continue
+            t_train, t_val = _num(row.get("time_s")), _num(row.get("val_time_s"))
+            for key, text in row.items():
+                value = _num(text)
+                if value is None or key in ("step", "epoch", "time_s", "val_time_s"):
                     continue
-                t_train, t_val = _num(row.get("time_s")), _num(row.get("val_time_s"))
-                for key, text in row.items():
-                    value = _num(text)
-                    if value is None or key in ("step", "epoch", "time_s", "val_time_s"):
-                        continue
-                    done = int(step) + 1
-                    if key.startswith("val_"):
-                        val.setdefault(key, {})[done] = (t_val or math.nan, value)
-                    elif key.startswith("train_") or key == "lr":
-                        train.setdefault(key, {})[done] = (t_train or math.nan, value)
+                done = int(step) + 1
+                if key.startswith("val_"):
+                    val.setdefault(key, {})[done] = (t_val or math.nan, value)
+                elif key.startswith("train_") or key == "lr":
+                    train.setdefault(key, {})[done] = (t_train or math.nan, value)
 
     def points(table: dict[str, dict[int, tuple[float, float]]]) -> dict:
         return {k: [(s, t, v) for s, (t, v) in sorted(d.items())] for k, d in table.items()}

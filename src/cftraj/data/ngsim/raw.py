@@ -303,11 +303,13 @@ def match_columns(path: Path, header: list[str], wanted: dict[str, str]) -> dict
             columns found and the closest one.
     """
     lower = {c.lower(): c for c in header}
+    # A column that is another wanted one is no misspelling of this one.
+    spare = [c for c in lower if c not in {w.lower() for w in wanted.values()}]
     actual: dict[str, str] = {}
     for key, spelled in wanted.items():
         name = lower.get(spelled.lower())
         if name is None:
-            close = difflib.get_close_matches(spelled.lower(), list(lower), n=1, cutoff=0.6)
+            close = difflib.get_close_matches(spelled.lower(), spare, n=1, cutoff=0.6)
             hint = f"; did you mean {lower[close[0]]!r}?" if close else ""
             raise DataError(
                 f"{path}: missing column {spelled!r} (columns found: {', '.join(header)}){hint}"
