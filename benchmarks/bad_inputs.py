@@ -385,8 +385,8 @@ def same_n(reference: Path, out: Path) -> Callable[[Result], tuple | None]:
     def check(res: Result) -> tuple[str, str] | None:
         if res.rc != 0:
             return None
-        want = json.loads(reference.read_text())["n_trajectories"]
-        got = json.loads(out.read_text())["n_trajectories"]
+        want = json.loads(reference.read_text())[0]["n_trajectories"]
+        got = json.loads(out.read_text())[0]["n_trajectories"]
         if got != want:
             return "silent bad output", f"n = {got}, the UTF-8 file gives {want}"
         return "ok", f"n = {got} as the UTF-8 file"

@@ -90,7 +90,9 @@ def test_cli_evaluate_writes_schema(tmp_path: Path, capsys: pytest.CaptureFixtur
         ]
     )
     assert rc == 0
-    res = json.loads(out.read_text())
+    written = json.loads(out.read_text())
+    assert isinstance(written, list) and len(written) == 1  # a list, one split or many
+    res = written[0]
     assert {"model", "dataset", "split", "n_trajectories", "metrics"} <= set(res)
     assert res["split"] == "zara1" and res["n_trajectories"] > 0
     assert set(res["metrics"]["collision_rate"]) == {"pred_pred", "pred_gt", "gt"}

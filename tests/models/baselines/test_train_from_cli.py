@@ -69,7 +69,7 @@ def test_trains_from_the_cli_on_ngsim(model: str, ngsim_dir: Path, tmp_path: Pat
     out = tmp_path / "eval.json"
     args = ["evaluate", "--checkpoint", str(tmp_path / "run"), "--dataset", "ngsim"]
     assert main([*args, "--data-dir", str(ngsim_dir), "--out", str(out)]) == 0
-    metrics = json.loads(out.read_text())["metrics"]
+    metrics = json.loads(out.read_text())[0]["metrics"]
     assert {"rmse", "ade", "fde", "collision_rate", "min_ade", "joint_min_ade"} <= set(metrics)
 
 
