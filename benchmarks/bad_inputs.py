@@ -24,7 +24,14 @@ of stderr and a verdict:
 * ``refused``: a clean request (a relative path to the same data, a missing output
   folder) was refused;
 * ``blow-up``: killed by the timeout or the memory limit;
-* ``wrong exit``: Ctrl-C did not end in 130 and one line.
+* ``wrong exit``: Ctrl-C did not end in 130 and one line;
+* ``orphans``: a process of the command (or its temporary folder) outlived it after its
+  parent alone was killed.
+
+Classes 15 to 20 are those of the issue "Bad input, round three": outputs inside what a
+command reads (15), a finished run of another model (16), tracebacks on large or odd
+requests (17), runaway planning (18), orphaned workers (19) and the smaller things a
+user meets (20).
 
 The device case (``--out /dev/null``) runs only where ``cftraj.io.check_output_file``
 exists and refuses ``/dev/null`` without writing (checked first, in a subprocess): the
@@ -74,6 +81,7 @@ VERDICTS = (
     "refused",
     "blow-up",
     "wrong exit",
+    "orphans",
 )
 
 
@@ -94,7 +102,7 @@ class Case:
     cls: str
     name: str
     argv: list[str]
-    #: error | ok | warn | interrupt
+    #: error | ok | warn | interrupt | killed (the check's verdict decides)
     expect: str = "error"
     #: regex the first stderr line must match (error) / a warning line (warn).
     pattern: str | None = None
@@ -106,6 +114,11 @@ class Case:
     timeout: float | None = None
     #: skip the run (with this verdict and note) when set by the set-up.
     skip: tuple[str, str] | None = None
+    #: once ``ready``, send this signal to the command's process alone (not Ctrl-C to
+    #: its group): its workers must go with it.
+    kill_parent: int | None = None
+    #: extra environment variables.
+    env: dict[str, str] | None = None
 
 
 @dataclass
@@ -137,8 +150,10 @@ def run_cli(
     mem_bytes: int,
     cwd: Path | None = None,
     ready: Callable[[subprocess.Popen, float], bool] | None = None,
+    kill_parent: int | None = None,
+    extra_env: dict[str, str] | None = None,
 ) -> Result:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "200"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "200", **(extra_env or {})}
     t0 = time.perf_counter()
     proc = subprocess.Popen(
         [*PY, *argv],
@@ -154,7 +169,10 @@ def run_cli(
         # Ctrl-C in a terminal signals the whole foreground process group.
         while proc.poll() is None and time.perf_counter() - t0 < timeout:
             if ready(proc, t0):
-                os.killpg(proc.pid, signal.SIGINT)
+                if kill_parent is not None:
+                    os.kill(proc.pid, kill_parent)
+                else:
+                    os.killpg(proc.pid, signal.SIGINT)
                 interrupted = True
                 break
             time.sleep(0.05)
@@ -189,6 +207,8 @@ def judge(case: Case, res: Result) -> tuple[str, str]:
         override = None
     err = _lines(res.stderr)
     first = err[0] if err else ""
+    if case.expect == "killed":
+        return override or ("ok", "")
     if res.timed_out:
         return "blow-up", f"killed after {res.seconds:.0f} s"
     if "Traceback (most recent call last)" in res.stderr or "MemoryError" in res.stderr:
@@ -1114,8 +1134,221 @@ def build_cases(work: Path, eth: Path, p: dict, only: set[str] | None) -> list[C
         )
     )
 
+    cases += round_three_cases(work, eth, p, inp, out, tracks)
     if only:
         cases = [c for c in cases if c.cls in only]
+    return cases
+
+
+def _session_left(sid: int, tmp: Path) -> Callable[[Result], tuple | None]:
+    """After the command's process alone was killed: no process of its session alive
+    10 s later, and no temporary SUMO folder in ``tmp``."""
+
+    def members() -> list[int]:
+        found = []
+        for stat_file in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat_file.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid[0] and fields[0] != "Z":
+                found.append(int(stat_file.parent.name))
+        return found
+
+    def check(res: Result) -> tuple[str, str] | None:
+        end = time.monotonic() + 10
+        while members() and time.monotonic() < end:
+            time.sleep(0.2)
+        alive, left = members(), list(tmp.glob("cftraj-sumo-*"))
+        for pid in alive:
+            os.kill(pid, signal.SIGKILL)
+        if alive or left:
+            return "orphans", f"{len(alive)} processes alive after 10 s, {len(left)} temp folders"
+        return "ok", "no process, no temporary folder after 10 s"
+
+    return check
+
+
+def round_three_cases(
+    work: Path, eth: Path, p: dict, inp: Path, out: Path, tracks: pd.DataFrame
+) -> list[Case]:
+    """The classes of "Bad input, round three" (15 to 20)."""
+    base = p["base"]
+    cases: list[Case] = []
+    data = work / "eth-copy"
+    if not data.exists():
+        shutil.copytree(eth, data)
+    zara = data / "all_data" / f"{ZARA1}.txt"
+    train_file = sorted((data / "train").glob("*.txt"))[0]
+    ev = ["evaluate", "--model", "cv", "--dataset", "ethucy", "--split", "zara1"]
+    ev += ["--data-dir", str(data)]
+
+    # 15. Outputs inside what the command reads, under any spelling.
+    link = work / "zara-hardlink.txt"
+    if not link.exists():
+        os.link(zara, link)
+    weights, csv = base / "model.safetensors", base / "logs" / "version_0" / "metrics.csv"
+    good = inp / "tracks.csv"
+    for name, argv, victim in (
+        ("evaluate --out the test file it reads", [*ev, "--out", str(zara)], zara),
+        ("evaluate --out a train file", [*ev, "--out", str(train_file)], train_file),
+        ("evaluate --out a hard link of the test file", [*ev, "--out", str(link)], zara),
+        ("evaluate --out data/../data/all_data/x.json",
+         [*ev, "--out", str(data / ".." / data.name / "all_data" / "x.json")], zara),
+        ("predict --out the run's weights",
+         ["predict", "--checkpoint", str(base), "--input", str(good), "--dt", "0.4",
+          "--out", str(weights)], weights),
+        ("evaluate --checkpoint --out the run's weights",
+         ["evaluate", "--checkpoint", str(base), "--dataset", "ethucy", "--split", "zara1",
+          "--data-dir", str(data), "--out", str(weights)], weights),
+        ("plot curves --out the run's metrics.csv",
+         ["plot", "curves", str(base), "--out", str(csv)], csv),
+        ("plot curves --out the run's weights",
+         ["plot", "curves", str(base), "--out", str(weights)], weights),
+    ):  # fmt: skip
+        content = victim.read_bytes()
+        cases.append(
+            Case(
+                "15", name, argv, pattern=r"input (file|folder)", check=unchanged(victim, content)
+            )  # fmt: skip
+        )
+
+    # 16. A finished run of another model in the --out folder.
+    train = [a if a != "v-lstm" else "cs-lstm" for a in p["train_argv"]]
+    cases.append(
+        Case(
+            "16",
+            "train cs-lstm --out a finished v-lstm run",
+            [*train, "--out", str(base)],
+            pattern=r"holds a different run \(v-lstm",
+            check=unchanged(weights, weights.read_bytes()),
+        )  # fmt: skip
+    )
+
+    # 17. Large or odd requests that ended in tracebacks.
+    big = inp / "big-scene.csv"
+    if not big.exists():
+        n, t = 100_000, 31
+        f = np.repeat(np.arange(t), n)
+        a = np.tile(np.arange(n), t)
+        x = np.tile((np.arange(n) // 200) * 10.0, t) + f * 1.5
+        y = np.tile((np.arange(n) % 200) * 3.6, t)
+        pd.DataFrame({"frame": f, "agent_id": a, "x": x, "y": y}).to_csv(big, index=False)
+    cases += [
+        Case("17", "predict 100,000 agents, v-lstm (its rows in parts)",
+             ["predict", "--checkpoint", str(base), "--input", str(big), "--dt", "0.4",
+              "--out", str(out / "17a.csv")], expect="ok",
+             check=finite_predictions(out / "17a.csv", 100_000)),
+        Case("17", "predict 100,000 agents, packaged cs-lstm (pools: refused)",
+             ["predict", "--model", "cs-lstm", "--pretrained", "--input", str(big), "--dt",
+              "0.1", "--out", str(out / "17b.csv")], pattern=r"100,000 agents"),
+        Case("17", "evaluate --device cuda on a CPU build", [*ev, "--device", "cuda"],
+             pattern=r"no CUDA device|cuda"),
+        Case("17", "evaluate --device foo", [*ev, "--device", "foo"],
+             pattern=r"not a torch device"),
+        Case("17", "train --accelerator gpu without a GPU",
+             [*p["train_argv"], "--out", str(out / "17e"), "--accelerator", "gpu"],
+             pattern=r"accelerator gpu",
+             check=lambda r: ("silent bad output", "left a run folder")
+             if (out / "17e").exists() else None),
+        Case("17", "simulate --seed -1", ["simulate", "--out", str(out / "17f"), "--seed", "-1"],
+             pattern=r"--seed"),
+        Case("17", "--threads 100000", ["--threads", "100000", "stats", str(out)],
+             pattern=r"--threads"),
+        Case("17", "evaluate cv-sampled --samples 100000000",
+             ["evaluate", "--model", "cv-sampled", "--dataset", "ethucy", "--split", "zara1",
+              "--data-dir", str(data), "--samples", "100000000"], pattern=r"--samples"),
+    ]  # fmt: skip
+    syn = work / "syn-list"
+    syn.mkdir(exist_ok=True)
+    (syn / "manifest.json").write_text("[1, 2, 3]\n")
+    broken = work / "runs" / "binary-log"
+    if not broken.exists():
+        shutil.copytree(base, broken)
+    (broken / "logs" / "version_0" / "metrics.csv").write_bytes(b"\x00\xff\xfe\x00 not csv")
+    cases += [
+        Case("17", "evaluate a manifest.json that is a JSON list",
+             ["evaluate", "--model", "cv", "--dataset", "synthetic", "--data-dir", str(syn)],
+             pattern=r"manifest"),
+        Case("17", "plot curves with a binary metrics.csv",
+             ["plot", "curves", str(broken), "--out", str(out / "17k.png")],
+             pattern=r"metrics\.csv"),
+    ]  # fmt: skip
+
+    # 18. Planning cost independent of the request.
+    cases.append(
+        Case(
+            "18",
+            "simulate --clips 1000000000",
+            ["simulate", "--out", str(out / "18a"), "--clips", "1000000000"],
+            pattern=r"--clips",
+            timeout=20,
+        )  # fmt: skip
+    )
+
+    # 19. The parent alone killed: its workers go with it.
+    for sig in (signal.SIGKILL, signal.SIGTERM):
+        tmp = work / f"tmp-19-{sig.name}"
+        tmp.mkdir(exist_ok=True)
+        sid = [0]
+
+        def ready(proc: subprocess.Popen, t0: float, tmp: Path = tmp, sid: list = sid) -> bool:
+            sid[0] = proc.pid  # started in a session of its own: its id is its pid
+            return len(list(tmp.glob("cftraj-sumo-*"))) >= 2
+
+        cases.append(
+            Case(
+                "19",
+                f"simulate, {sig.name} to the parent alone",
+                [
+                    "simulate",
+                    "--out",
+                    str(out / f"19-{sig.name}"),
+                    "--clips",
+                    "400",
+                    "--scenarios",
+                    "highway",
+                    "--workers",
+                    "2",
+                ],
+                expect="killed",
+                ready=ready,
+                kill_parent=sig,
+                env={"TMPDIR": str(tmp)},
+                check=_session_left(sid, tmp),
+                timeout=90,
+            )  # fmt: skip
+        )
+
+    # 20. The smaller things a user meets.
+    sep = inp / "semicolon.csv"
+    tracks.to_csv(sep, index=False, sep=";")
+    nolane = inp / "ngsim-nolane.csv"
+    cols = ["Vehicle_ID", "Frame_ID", "Global_Time", "Local_X", "Local_Y", "v_Length"]
+    cols += ["v_Width", "v_Class", "Location"]
+    pd.DataFrame([[1, 1, 0, 0.0, 0.0, 15.0, 6.0, 2, "us-101"]], columns=cols).to_csv(
+        nolane, index=False
+    )
+    one = out / "20c.json"
+    cases += [
+        Case("20", "predict --model cv on a CSV",
+             ["predict", "--model", "cv", "--input", str(good), "--dt", "0.4", "--out",
+              str(out / "20a.csv")], expect="ok", check=finite_predictions(out / "20a.csv")),
+        Case("20", "predict --model cv --pretrained on a CSV",
+             ["predict", "--model", "cv", "--pretrained", "--input", str(good), "--dt", "0.4",
+              "--out", str(out / "20b.csv")], expect="ok",
+             check=finite_predictions(out / "20b.csv")),
+        Case("20", "evaluate one split --out: a list", [*ev, "--out", str(one)], expect="ok",
+             check=lambda r: None if r.rc or isinstance(json.loads(one.read_text()), list)
+             else ("silent bad output", "not a list")),
+        Case("20", "--threads after the command", [*ev, "--threads", "2"], expect="ok"),
+        Case("20", "predict: a semicolon-separated CSV",
+             ["predict", "--model", "cv", "--input", str(sep), "--dt", "0.4", "--out",
+              str(out / "20e.csv")], pattern=r"semicolon"),
+        Case("20", "prepare ngsim: a CSV export without Lane_ID",
+             ["prepare", "ngsim", "--input", str(nolane), "--out", str(out / "20f")],
+             pattern=r"Lane_ID(?!.*Frame_ID\?)"),
+    ]  # fmt: skip
     return cases
 
 
@@ -1181,6 +1414,8 @@ def main() -> int:
                 mem_bytes=mem,
                 cwd=case.cwd,
                 ready=case.ready,
+                kill_parent=case.kill_parent,
+                extra_env=case.env,
             )
             rows.append(Row(case, *judge(case, res), result=res))
         r = rows[-1]

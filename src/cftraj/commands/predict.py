@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
@@ -46,13 +47,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--history",
         type=float,
         default=None,
-        help="seconds of history an untrained model (cv, cv-sampled) reads (default 3)",
+        help="seconds of history an untrained model (cv, cv-sampled) reads (default 3, "
+        "in whole steps of --dt)",
     )
     p.add_argument(
         "--horizon",
         type=float,
         default=None,
-        help="seconds an untrained model predicts (default 5); a trained one predicts its own",
+        help="seconds an untrained model predicts (default 5, in whole steps of --dt); a "
+        "trained one predicts its own",
     )
     p.set_defaults(func=run)
 
@@ -101,8 +104,9 @@ def _untrained_window(args: argparse.Namespace) -> Any:
     from cftraj.data.windows import WindowSpec
     from cftraj.errors import CftrajError
 
-    history = 3.0 if args.history is None else args.history
-    horizon = 5.0 if args.horizon is None else args.horizon
+    # By default 3 s and 5 s, in whole steps of the input's --dt.
+    history = args.dt * math.floor(3.0 / args.dt + 1e-9) if args.history is None else args.history
+    horizon = args.dt * math.floor(5.0 / args.dt + 1e-9) if args.horizon is None else args.horizon
     for flag, value in (("--history", history), ("--horizon", horizon)):
         if not (value >= args.dt and value <= 3600):
             raise CftrajError(
