@@ -88,6 +88,15 @@ class SamplingConfig:
         joint_collision_weight: the cost of one colliding agent, against a joint
             sample's log-density (nats).
         joint_spread: the joint candidates' standard normal draws are scaled by this.
+        refine_steps: the test-time joint refinement: at most this many batched
+            gradient steps that push the agents of a window whose futures (after any
+            selection) collide apart, each in its own predicted covariance's metric,
+            until none of them collides (:mod:`cftraj.models.components.refine`;
+            0: none).
+        refine_weight: the push per step, a factor on the covariance times the
+            overlap's gradient.
+        refine_after: seconds of the future left as predicted: an overlap that near is
+            one the history already commits the agents to.
     """
 
     samples: int = 0
@@ -100,6 +109,9 @@ class SamplingConfig:
     joint_samples: int = 0
     joint_collision_weight: float = 100.0
     joint_spread: float = 1.0
+    refine_steps: int = 0
+    refine_weight: float = 1.0
+    refine_after: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0 <= self.samples <= MAX_SAMPLES and 0 <= self.joint_samples <= MAX_SAMPLES):
@@ -111,6 +123,10 @@ class SamplingConfig:
             raise ValueError(f"spread must be > 0, got {self.spread}")
         if not self.joint_spread > 0 or not self.joint_collision_weight >= 0:
             raise ValueError("joint_spread must be > 0 and joint_collision_weight >= 0")
+        if not 0 <= self.refine_steps <= 1_000 or not self.refine_weight > 0:
+            raise ValueError("refine_steps must be from 0 to 1,000 and refine_weight > 0")
+        if not self.refine_after >= 0:
+            raise ValueError(f"refine_after must be >= 0 seconds, got {self.refine_after}")
         for name, choices in (
             ("coupling", COUPLINGS),
             ("draws", DRAWS),

@@ -45,6 +45,7 @@ from cftraj.models.components import (
     nce_locations,
     occupied_variant,
     polar_samples,
+    refine_apart,
 )
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
 from cftraj.sampling import SamplingConfig, SamplingSupport
@@ -180,7 +181,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
     def rows_independent(self) -> bool:
         """No pooling, no joint selection, no samples (their draws are the batch's)."""
         sc = self.sampling
-        return self.config.pooling == "none" and sc.joint_samples == 0 and sc.samples == 0
+        alone = sc.joint_samples == 0 and sc.samples == 0 and sc.refine_steps == 0
+        return self.config.pooling == "none" and alone
 
     def to_scene(self, batch: SceneBatch, rel: Tensor, rows: Tensor | None = None) -> Tensor:
         """Decoder Gaussians ``(N, ..., F, 5)`` in the local frame → absolute scene
@@ -287,6 +289,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         network = out
         if sc.joint_samples > 0:
             out = self.select_joint(batch, out)
+        if sc.refine_steps > 0:
+            out = self.refine_scene(batch, out)
         if sc.samples > 0 and out.samples is None and out.gaussian is not None:
             around = (network if sc.mean == "network" else out).gaussian
             assert around is not None
@@ -314,6 +318,24 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             headings = last_heading(batch) if window else None
             samples, _ = coherent_samples(gaussian, sc.samples, gen, headings=headings, **kw)
         return samples
+
+    def refine_scene(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
+        """The means moved apart where the agents overlap, the spreads kept (the
+        sampling config's ``refine_*``; :func:`~cftraj.models.components.refine_apart`)."""
+        assert out.gaussian is not None
+        sc = self.sampling
+        if self.context.collision is None:
+            raise ValueError("joint refinement needs the dataset's collision geometry")
+        mean = refine_apart(
+            batch,
+            out.gaussian,
+            self.context.collision,
+            steps=sc.refine_steps,
+            weight=sc.refine_weight,
+            keep_first=int(round(sc.refine_after / self.context.dt)),
+        )
+        gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
+        return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
 
     def select_joint(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
         """The window's joint sample with the best likelihood less the collision cost

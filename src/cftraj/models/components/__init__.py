@@ -54,6 +54,7 @@ from cftraj.models.components.pooling import (
     social_tensor,
     window_pairs,
 )
+from cftraj.models.components.refine import covariances, refine_apart
 
 __all__ = [
     "AugmentConfig",
@@ -99,6 +100,8 @@ __all__ = [
     "nce_locations",
     "occupied_variant",
     "polar_samples",
+    "refine_apart",
+    "covariances",
     "relative_history",
     "rotate_gaussian",
     "rotate_points",

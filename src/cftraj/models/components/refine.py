@@ -1,0 +1,116 @@
+"""Test-time joint refinement: move a scene's predicted futures apart where they overlap.
+
+A model's means may run two agents into each other although each agent's Gaussian
+leaves room to pass.  Refinement pushes the agents of each window whose means collide
+apart by small batched gradient steps on the soft overlap of their discs or boxes
+(:func:`cftraj.losses.collision.soft_overlap_penalty`, the metric's geometry and
+sub-steps), each step preconditioned by the agent's own predicted covariance,
+
+    x <- x - weight * F * Sigma grad overlap(x)   (no point of a window by more than
+                                                  max_move a step),
+
+so an agent gives way where its own prediction is unsure (later steps, along its motion
+more than across it) and the one more certain of its path moves less: steepest descent
+in the Mahalanobis metric of the prediction, stopped for a window as soon as none of its
+agents collides (the metric's own check), so each future moves about as little as the
+overlap needs.  The first ``keep_first`` steps are not refined: an overlap that near is
+what the history already commits the agents to (a collision under way is kept, not
+explained away).  A window keeps its refinement only where fewer of its agents collide
+than with its means, so refinement never adds a collision.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from cftraj.data.batch import SceneBatch
+from cftraj.data.registry import CollisionGeometry
+from cftraj.losses.collision import soft_overlap_penalty
+from cftraj.metrics.collisions import headings_from_motion
+from cftraj.models.components.joint import joint_collisions
+
+__all__ = ["covariances", "refine_apart"]
+
+
+def covariances(gaussian: Tensor) -> Tensor:
+    """``(..., 2, 2)`` covariance matrices of ``(..., 5)`` bivariate Gaussians
+    ``(mu_x, mu_y, sigma_x, sigma_y, rho)``, square metres."""
+    sx, sy, rho = gaussian[..., 2], gaussian[..., 3], gaussian[..., 4]
+    cxy = rho * sx * sy
+    return torch.stack([torch.stack([sx * sx, cxy], -1), torch.stack([cxy, sy * sy], -1)], -2)
+
+
+def _geometry_kwargs(batch: SceneBatch, geometry: CollisionGeometry) -> dict[str, Any]:
+    if geometry.kind == "circle":
+        return {"kind": "circle", "radius": geometry.radius}
+    heading0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
+    return {
+        "kind": "box",
+        "length": batch.padded(batch.extent[:, 0]),
+        "width": batch.padded(batch.extent[:, 1]),
+        "heading0": batch.padded(heading0),
+    }
+
+
+def refine_apart(
+    batch: SceneBatch,
+    gaussian: Tensor,
+    geometry: CollisionGeometry,
+    *,
+    steps: int = 40,
+    weight: float = 1.0,
+    margin: float = 0.05,
+    temperature: float = 0.02,
+    keep_first: int = 0,
+    max_move: float = 0.1,
+) -> Tensor:
+    """``(N, F, 2)`` the means of ``gaussian`` ``(N, F, 5)`` (every row of ``batch``,
+    metres) refined apart as the module docstring says.
+
+    Args:
+        steps: the most gradient steps.
+        weight: the push per step, a factor on the covariance times the overlap's
+            gradient.
+        margin, temperature: the overlap's clearance and softness, metres.
+        keep_first: future steps left as predicted.
+        max_move: the most a step moves a point, metres.
+    """
+    mu = gaussian[..., :2].detach()
+    n_fut = mu.shape[1]
+    if steps <= 0 or keep_first >= n_fut or batch.num_rows < 2:
+        return mu
+    before = joint_collisions(batch, mu[:, None], geometry)[:, 0]
+    active = before > 0  # (B,) windows still colliding
+    if not bool(active.any()):
+        return mu
+    cov = covariances(gaussian.detach())
+    ok = batch.padded(torch.ones(batch.num_rows, dtype=torch.bool, device=mu.device), False)
+    ok = ok[..., None].expand(-1, -1, n_fut).clone()
+    ok[..., :keep_first] = False
+    kw = _geometry_kwargs(batch, geometry)
+    x, counts = mu.clone(), before
+    for _ in range(steps):
+        with torch.enable_grad():
+            x.requires_grad_(True)
+            overlap = soft_overlap_penalty(
+                batch.padded(x), ok, margin=margin, temperature=temperature, **kw
+            )
+            (grad,) = torch.autograd.grad(overlap.sum() * n_fut, x)
+        step = weight * (cov @ grad[..., None]).squeeze(-1)
+        # One scale per window, so its agents keep their shares of the way given.
+        longest = step.norm(dim=-1).amax(dim=-1)  # (N,)
+        per_window = longest.new_zeros(batch.num_windows).scatter_reduce(
+            0, batch.window, longest, "amax"
+        )
+        scale = max_move / per_window.clamp_min(max_move) * active
+        x = x.detach() - step * scale[batch.window][:, None, None]
+        counts = joint_collisions(batch, x[:, None], geometry)[:, 0]
+        active &= counts > 0
+        if not bool(active.any()):
+            break
+    # Keep a window's refinement only where fewer of its agents collide.
+    better = (counts < before)[batch.window]
+    return torch.where(better[:, None, None], x, mu)

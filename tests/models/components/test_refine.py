@@ -1,0 +1,89 @@
+"""Test-time joint refinement: it separates a constructed colliding pair, moving the
+less certain agent more, and leaves a scene without collisions unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from cftraj.data.registry import CollisionGeometry
+from cftraj.evaluate import batch_collisions
+from cftraj.models.components import covariances, refine_apart
+from tests.models.components._batches import batch_from_rows
+
+DISCS = CollisionGeometry("circle", 0.3)
+
+
+def _scene(
+    last: list[tuple[float, float]], step: list[tuple[float, float]], n_fut: int = 6
+) -> tuple:
+    """One window; agent i at ``last[i]`` moving ``step[i]`` per step; its Gaussians
+    follow constant velocity with sigmas growing along the horizon."""
+    last_a, step_a = np.asarray(last), np.asarray(step)
+    hist = np.stack([last_a - step_a, last_a], axis=1)
+    batch = batch_from_rows(hist, [len(last)], n_fut=n_fut)
+    k = torch.arange(1, n_fut + 1, dtype=torch.float32)[None, :, None]
+    mean = (
+        torch.as_tensor(last_a, dtype=torch.float32)[:, None]
+        + k * torch.as_tensor(step_a, dtype=torch.float32)[:, None]
+    )
+    sigma = 0.2 + 0.1 * k.expand(len(last), n_fut, 2)
+    gaussian = torch.cat([mean, sigma, torch.zeros(len(last), n_fut, 1)], dim=-1)
+    return batch, gaussian
+
+
+def test_covariances_match_the_textbook_matrix() -> None:
+    g = torch.tensor([[0.0, 0.0, 2.0, 0.5, -0.3]])
+    want = torch.tensor([[[4.0, -0.3], [-0.3, 0.25]]])
+    torch.testing.assert_close(covariances(g), want)
+
+
+def test_a_colliding_pair_is_separated_and_a_far_agent_untouched() -> None:
+    # Two walkers meet nearly head-on at x = 3 (step 3 of 6), 0.2 m apart sideways (the
+    # discs need 0.6 m); a third walks far away.
+    batch, g = _scene(
+        [(0.0, -0.1), (6.0, 0.1), (0.0, 50.0)], [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0)]
+    )
+    before = batch_collisions(batch, g[..., :2], DISCS)["pred_pred"]
+    assert before.tolist() == [True, True, False]
+    refined = refine_apart(batch, g, DISCS, steps=40)
+    after = batch_collisions(batch, refined, DISCS)["pred_pred"]
+    assert not after.any()
+    assert torch.equal(refined[2], g[2, :, :2])  # nothing near it: exactly as predicted
+    moved = (refined - g[..., :2]).norm(dim=-1)
+    assert float(moved.max()) < 1.0  # apart, not away: under the discs' 0.6 m plus a bit
+    # Symmetric Gaussians, symmetric scene: each gives way by the same amount.
+    torch.testing.assert_close(moved[0], moved[1], rtol=0, atol=1e-4)
+
+
+def test_the_less_certain_agent_gives_way_more() -> None:
+    batch, g = _scene([(0.0, -0.1), (6.0, 0.1)], [(1.0, 0.0), (-1.0, 0.0)])
+    g = g.clone()
+    g[1, :, 2:4] *= 4  # agent 1 is four times less sure of where it will be
+    refined = refine_apart(batch, g, DISCS, steps=40)
+    assert not batch_collisions(batch, refined, DISCS)["pred_pred"].any()
+    moved = (refined - g[..., :2]).norm(dim=-1).amax(dim=1)
+    assert float(moved[1]) > 3 * float(moved[0])
+
+
+def test_a_scene_without_collisions_is_left_exactly_as_predicted() -> None:
+    batch, g = _scene([(0.0, 0.0), (0.0, 3.0), (0.0, 6.0)], [(1.0, 0.0)] * 3)
+    refined = refine_apart(batch, g, DISCS, steps=40)
+    assert torch.equal(refined, g[..., :2])
+
+
+def test_the_first_steps_are_kept_and_so_is_a_collision_they_hold() -> None:
+    # They meet at step 1: within the kept steps, so the collision stays.
+    batch, g = _scene([(0.0, 0.0), (2.0, 0.0)], [(1.0, 0.0), (-1.0, 0.0)])
+    refined = refine_apart(batch, g, DISCS, steps=40, keep_first=2)
+    assert torch.equal(refined[:, :2], g[:, :2, :2])
+    assert batch_collisions(batch, refined, DISCS)["pred_pred"].all()
+
+
+def test_boxes_are_separated_too() -> None:
+    box = CollisionGeometry("box")
+    batch, g = _scene([(0.0, 0.0), (40.0, 1.0)], [(5.0, 0.0), (-5.0, 0.0)], n_fut=8)
+    batch.extent[:] = torch.tensor([4.5, 1.8])
+    assert batch_collisions(batch, g[..., :2], box)["pred_pred"].all()
+    refined = refine_apart(batch, g, box, steps=60)
+    assert not batch_collisions(batch, refined, box)["pred_pred"].any()
