@@ -4,21 +4,30 @@
         [--runs packaged /tmp/seed1 /tmp/seed2] [--out /tmp/collisions.md] \
         [--cache /tmp/collisions-cache.json]
 
-Evaluates, on every split of each dataset's test part, constant velocity and CS-LSTM and
-CF-LSTM of each ``--runs`` source, each as trained, and two test-time variants of the
-same weights:
+Evaluates, on every split of each dataset's test part (``--part val``: its validation
+part, to choose settings), constant velocity and CS-LSTM and CF-LSTM of each ``--runs``
+source, each as trained, and test-time variants of the same weights, which say what each
+part of the flagship contributes:
 
 * ``cs-lstm + joint``: CS-LSTM with the flagship's test-time joint selection (20
   coherent joint samples, 2 nats per colliding agent, spread 0.25);
-* ``cf-lstm (paper)``: CF-LSTM without it, the paper's prediction (its mean).
+* ``cs-lstm + refine``: CS-LSTM with the test-time joint refinement (``REFINE``);
+* ``cf-lstm (paper)``: CF-LSTM without either, the paper's prediction (its mean);
+* ``cf-lstm + refine``: CF-LSTM with the refinement instead of the selection;
+* ``cf-lstm``: as packaged (the selection);
+* ``cf-lstm + joint + refine``: the selection, then the refinement.
 
 A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
 folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
 
 Prints, and writes with ``--out``, one markdown table per dataset and source:
-prediction-vs-prediction and prediction-vs-ground-truth collision rates, ADE and RMSE at
-5 s, averaged over the four scenarios, and the ratios to CS-LSTM's (issue targets:
-collisions ≤ 0.7×, RMSE at 5 s ≤ 1.02×).  With several sources, a last table per
+prediction-vs-prediction and prediction-vs-ground-truth collision rates with the ground
+truth's own rate and the ratio to it, the pred-pred collision recall of the truly
+colliding rows and the false collisions (pooled over the four scenarios' rows), the
+joint samples' collision rate, ADE, the worst scenario's ADE over constant velocity's,
+and RMSE at 5 s with its ratio to CS-LSTM's; the rates are averages of the four
+scenarios.  With several datasets (seeds), a last table per source gives each
+variant's mean ± std over them.  With several sources, a last table per
 dataset gives each variant's mean ± std over them, the ratios taken seed by seed.
 ``--cache`` keeps every evaluation, keyed by the data's manifest, the variant and a
 digest of the weights, so that a later call with more sources evaluates only those.
@@ -44,6 +53,8 @@ from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
 JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
+#: The test-time joint refinement (cftraj.models.components.refine).
+REFINE = {"refine_steps": 40, "refine_weight": 1.0, "refine_after": 0.0}
 
 
 @dataclass(frozen=True)
@@ -57,8 +68,11 @@ VARIANTS = (
     Variant("cv", "cv"),
     Variant("cs-lstm", "cs-lstm"),
     Variant("cs-lstm + joint", "cs-lstm", JOINT),
+    Variant("cs-lstm + refine", "cs-lstm", REFINE),
     Variant("cf-lstm (paper)", "cf-lstm", {"joint_samples": 0}),
+    Variant("cf-lstm + refine", "cf-lstm", {"joint_samples": 0, **REFINE}),
     Variant("cf-lstm", "cf-lstm"),
+    Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
 )
 
 
@@ -87,33 +101,46 @@ def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
     return f"{manifest_sha}|{variant.model}|{settings}|{digest.hexdigest()}"
 
 
-def averages(predictor: object, data_dir: Path) -> dict[str, float]:
+def averages(predictor: object, data_dir: Path, part: str = "test") -> dict[str, float]:
     info = get_dataset("synthetic")
-    entries = with_averages(evaluate_splits(predictor, info, data_dir, list(info.splits)))
-    m = next(e for e in entries if e["split"] == "average")["metrics"]
+    entries = evaluate_splits(predictor, info, data_dir, list(info.splits), part=part)
+    ade = {e["split"]: e["metrics"]["ade"] for e in entries}
+    m = next(e for e in with_averages(entries) if e["split"] == "average")["metrics"]
+    samples = m.get("collision_rate_samples", {}).get("pred_pred")
     return {
         "pred_pred": 100 * m["collision_rate"]["pred_pred"],
         "pred_gt": 100 * m["collision_rate"]["pred_gt"],
+        "gt": 100 * m["collision_rate"]["gt"],
+        "recall": m["collision_recall"]["pred_pred"] or 0.0,
+        "false": 100 * m["collision_false_rate"]["pred_pred"],
+        "samples": float("nan") if samples is None else 100 * samples,
         "ade": m["ade"],
+        "ade_by_split": ade,  # type: ignore[dict-item]
         "rmse5": m["rmse"]["5.0"],
     }
 
 
 HEAD = (
-    "| model | pred-pred % | × CS-LSTM | pred-gt % | × CS-LSTM | ADE (m) | RMSE 5 s (m) "
-    "| × CS-LSTM |\n"
-    "|---|---:|---:|---:|---:|---:|---:|---:|"
+    "| model | pred-pred % | × truth | pred-gt % | recall | false % | samples % | ADE (m) "
+    "| worst ADE × CV | RMSE 5 s (m) | × CS-LSTM |\n"
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
 )
 
 
+def _worst_over_cv(row: dict, cv: dict) -> float:
+    """The largest ratio over the scenarios of the row's ADE to constant velocity's."""
+    return max(row["ade_by_split"][s] / cv["ade_by_split"][s] for s in cv["ade_by_split"])
+
+
 def table(rows: dict[str, dict[str, float]]) -> str:
-    ref = rows["cs-lstm"]
+    ref, cv = rows["cs-lstm"], rows["cv"]
     lines = [HEAD]
     for label, r in rows.items():
         lines.append(
-            f"| {label} | {r['pred_pred']:.2f} | {r['pred_pred'] / ref['pred_pred']:.2f} | "
-            f"{r['pred_gt']:.2f} | {r['pred_gt'] / ref['pred_gt']:.2f} | {r['ade']:.3f} | "
-            f"{r['rmse5']:.3f} | {r['rmse5'] / ref['rmse5']:.3f} |"
+            f"| {label} | {r['pred_pred']:.2f} | {r['pred_pred'] / r['gt']:.1f} | "
+            f"{r['pred_gt']:.2f} | {r['recall']:.2f} | {r['false']:.2f} | {r['samples']:.2f} | "
+            f"{r['ade']:.3f} | {_worst_over_cv(r, cv):.3f} | {r['rmse5']:.3f} | "
+            f"{r['rmse5'] / ref['rmse5']:.3f} |"
         )
     return "\n".join(lines)
 
@@ -124,21 +151,26 @@ def _mean_std(values: list[float], digits: int) -> str:
     return f"{t.mean().item():.{digits}f} ± {std:.{digits}f}"
 
 
-def seed_table(per_source: list[dict[str, dict[str, float]]]) -> str:
-    """Each variant's mean ± std (sample std) over the sources; every ratio is taken to
-    the same source's CS-LSTM before averaging."""
+def seed_table(per_run: list[dict[str, dict[str, float]]]) -> str:
+    """Each variant's mean ± std (sample std) over several evaluations (training seeds
+    or datasets); every ratio is taken within one evaluation before averaging."""
     lines = [HEAD]
-    for label in per_source[0]:
-        col = {k: [rows[label][k] for rows in per_source] for k in per_source[0][label]}
+    for label in per_run[0]:
+        col = {
+            k: [rows[label][k] for rows in per_run]
+            for k in ("pred_pred", "pred_gt", "recall", "false", "samples", "ade", "rmse5")
+        }
         ratio = {
-            k: [rows[label][k] / rows["cs-lstm"][k] for rows in per_source]
-            for k in ("pred_pred", "pred_gt", "rmse5")
+            "truth": [rows[label]["pred_pred"] / rows[label]["gt"] for rows in per_run],
+            "worst": [_worst_over_cv(rows[label], rows["cv"]) for rows in per_run],
+            "rmse5": [rows[label]["rmse5"] / rows["cs-lstm"]["rmse5"] for rows in per_run],
         }
         lines.append(
-            f"| {label} | {_mean_std(col['pred_pred'], 2)} | {_mean_std(ratio['pred_pred'], 2)} "
-            f"| {_mean_std(col['pred_gt'], 2)} | {_mean_std(ratio['pred_gt'], 2)} "
-            f"| {_mean_std(col['ade'], 3)} | {_mean_std(col['rmse5'], 3)} "
-            f"| {_mean_std(ratio['rmse5'], 3)} |"
+            f"| {label} | {_mean_std(col['pred_pred'], 2)} | {_mean_std(ratio['truth'], 1)} "
+            f"| {_mean_std(col['pred_gt'], 2)} | {_mean_std(col['recall'], 2)} "
+            f"| {_mean_std(col['false'], 2)} | {_mean_std(col['samples'], 2)} "
+            f"| {_mean_std(col['ade'], 3)} | {_mean_std(ratio['worst'], 3)} "
+            f"| {_mean_std(col['rmse5'], 3)} | {_mean_std(ratio['rmse5'], 3)} |"
         )
     return "\n".join(lines)
 
@@ -155,6 +187,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="markdown file written")
     ap.add_argument("--cache", type=Path, default=None, help="JSON of evaluations kept")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--part", choices=("test", "val"), default="test")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     for source in args.runs:
@@ -175,10 +208,10 @@ def main() -> None:
             rows = {}
             for variant in VARIANTS:
                 predictor = load(variant, source)
-                key = cache_key(variant, predictor, manifest_sha)
+                key = cache_key(variant, predictor, manifest_sha) + f"|{args.part}"
                 t0 = time.perf_counter()
                 if key not in cache:
-                    cache[key] = averages(predictor, data_dir)
+                    cache[key] = averages(predictor, data_dir, args.part)
                     if args.cache is not None:
                         write_json_atomic(args.cache, cache)
                 rows[variant.label] = cache[key]
@@ -188,7 +221,8 @@ def main() -> None:
             results.setdefault(str(data_dir), {})[source] = rows
             head = (
                 f"Seed {manifest['seed']}, {manifest['generator']['clips']:,} clips "
-                f"(`{data_dir}`), weights `{source}`, average of the four scenarios:"
+                f"(`{data_dir}`, {args.part} part), weights `{source}`, average of the "
+                "four scenarios:"
             )
             parts.append(head + "\n\n" + table(rows))
         if len(per_source) > 1:
@@ -197,6 +231,18 @@ def main() -> None:
                 f"{len(per_source)} sources {', '.join(f'`{s}`' for s in args.runs)}:"
             )
             parts.append(head + "\n\n" + seed_table(per_source))
+    if len(args.data_dir) > 1:
+        seeds = [json.loads((d / "manifest.json").read_text())["seed"] for d in args.data_dir]
+        for source in args.runs:
+            runs = [results[str(d)][source] for d in args.data_dir]
+            parts.append(
+                f"Mean ± std over the datasets of seeds {', '.join(map(str, seeds))} "
+                f"({args.part} parts), weights `{source}`:\n\n" + seed_table(runs)
+            )
+    command = "python benchmarks/collisions.py " + " ".join(
+        ["--data-dir", *map(str, args.data_dir), "--runs", *args.runs, "--part", args.part]
+    )
+    parts.append(f"Reproduce: `{command}`")
     text = "\n\n".join(parts) + "\n"
     print(text)
     if args.out is not None:

@@ -47,6 +47,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from cftraj.config import from_dict, to_dict
 from cftraj.data.batch import SceneBatch, collate_windows
 from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.windows import WindowSet
@@ -72,7 +73,16 @@ from cftraj.metrics import (
 from cftraj.models.base import Prediction, Predictor, check_prediction
 from cftraj.models.components import sample_collisions
 from cftraj.results import collision_rates_of_counts
-from cftraj.sampling import COUPLINGS, DRAWS, EVAL_MEANS, EVAL_SHAPES, MAX_SAMPLES, update
+from cftraj.sampling import (
+    COUPLINGS,
+    DRAWS,
+    EVAL_MEANS,
+    EVAL_SHAPES,
+    MAX_SAMPLES,
+    SamplingConfig,
+    configure,
+    update,
+)
 
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 #: The kinds whose collisions are a prediction's (``gt`` is the reference).
@@ -378,6 +388,26 @@ def set_sampling(
     if refused:
         raise CftrajError(f"{' and '.join(refused)}: {support.why}")
     update(predictor, **asked)
+
+
+def set_sample_fields(predictor: Predictor, settings: dict[str, Any]) -> None:
+    """Any :class:`~cftraj.sampling.SamplingConfig` fields of ``predictor``
+    (``--sample KEY=VALUE``: ``refine_steps=40``...), checked as a config is and against
+    what the predictor reads.
+
+    Raises:
+        CftrajError: an unknown field (with the nearest as a hint), a bad value, or a
+            field the predictor does not read.
+    """
+    if not settings:
+        return
+    fields = from_dict(
+        SamplingConfig, {**to_dict(predictor.sampling), **settings}, where="--sample"
+    )
+    try:
+        configure(predictor, fields)
+    except ValueError as exc:
+        raise CftrajError(f"--sample: {exc}") from None
 
 
 def set_selection(

@@ -11,26 +11,30 @@ from tests._benchmarks import load_benchmark
 collisions = load_benchmark("collisions")
 
 
-def _rows(cs: float, cf: float, rmse_cs: float, rmse_cf: float) -> dict:
-    def row(pp: float, rmse: float) -> dict[str, float]:
-        return {"pred_pred": pp, "pred_gt": pp / 2, "ade": rmse / 4, "rmse5": rmse}
+def _rows(cs: float, cf: float, rmse_cs: float, rmse_cf: float, gt: float) -> dict:
+    def row(pp: float, rmse: float) -> dict:
+        by_split = {"highway": rmse / 4, "local": rmse / 2}
+        rates = {"pred_pred": pp, "pred_gt": pp / 2, "gt": gt, "false": pp / 3, "samples": 2 * pp}
+        return {**rates, "recall": 0.5, "ade": rmse / 4, "ade_by_split": by_split, "rmse5": rmse}
 
-    return {"cs-lstm": row(cs, rmse_cs), "cf-lstm": row(cf, rmse_cf)}
+    return {"cv": row(30.0, 12.0), "cs-lstm": row(cs, rmse_cs), "cf-lstm": row(cf, rmse_cf)}
 
 
 def test_seed_table_takes_each_ratio_seed_by_seed() -> None:
-    seeds = [_rows(20.0, 10.0, 10.0, 10.0), _rows(10.0, 8.0, 8.0, 8.4)]
+    seeds = [_rows(20.0, 10.0, 10.0, 10.0, 1.0), _rows(10.0, 8.0, 8.0, 8.4, 2.0)]
     text = collisions.seed_table(seeds)
     cf = next(line for line in text.splitlines() if line.startswith("| cf-lstm"))
     cells = [c.strip() for c in cf.strip("|").split("|")]
-    # Mean of the per-seed ratios 0.5 and 0.8, not the ratio of the means (9 / 15).
-    ratios = [0.5, 0.8]
-    assert cells[2] == f"{statistics.mean(ratios):.2f} ± {statistics.stdev(ratios):.2f}"
+    # Mean of the per-seed ratios to the truth 10 and 4, not the ratio of the means.
+    ratios = [10.0, 4.0]
+    assert cells[2] == f"{statistics.mean(ratios):.1f} ± {statistics.stdev(ratios):.1f}"
     assert cells[1] == f"{statistics.mean([10.0, 8.0]):.2f} ± {statistics.stdev([10.0, 8.0]):.2f}"
     rmse = [1.0, 8.4 / 8.0]
-    assert cells[7] == f"{statistics.mean(rmse):.3f} ± {statistics.stdev(rmse):.3f}"
+    assert cells[10] == f"{statistics.mean(rmse):.3f} ± {statistics.stdev(rmse):.3f}"
+    worst = [10.0 / 12.0, 8.4 / 12.0]  # every scenario's ADE over cv's, the largest
+    assert cells[8] == f"{statistics.mean(worst):.3f} ± {statistics.stdev(worst):.3f}"
     cs = next(line for line in text.splitlines() if line.startswith("| cs-lstm"))
-    assert "| 1.00 ± 0.00 |" in cs
+    assert cs.rstrip().endswith("| 1.000 ± 0.000 |")
 
 
 def test_cache_key_follows_the_weights_and_the_settings() -> None:

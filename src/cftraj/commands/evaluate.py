@@ -57,6 +57,14 @@ def _add_sampling_options(p: argparse.ArgumentParser) -> None:
     """The flags that set how the model samples and selects
     (:class:`~cftraj.sampling.SamplingConfig`, through :mod:`cftraj.evaluate`)."""
     p.add_argument(
+        "--sample",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="any setting of the model's sampling config, e.g. refine_steps=40 (the "
+        "test-time joint refinement); repeatable",
+    )
+    p.add_argument(
         "--sample-spread",
         type=float,
         default=None,
@@ -112,8 +120,9 @@ def _add_sampling_options(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cftraj.config import parse_overrides
     from cftraj.data.registry import get_dataset
-    from cftraj.evaluate import evaluate_splits, set_sampling, set_selection
+    from cftraj.evaluate import evaluate_splits, set_sample_fields, set_sampling, set_selection
     from cftraj.models import get_predictor
     from cftraj.progress import progress_bar
     from cftraj.results import with_averages
@@ -145,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         args.sample_mean,
     )
     set_selection(predictor, args.joint_spread, args.joint_weight)
+    set_sample_fields(predictor, parse_overrides(args.sample))
     name = predictor.name or args.model
     entries = evaluate_splits(
         predictor,
