@@ -1020,7 +1020,9 @@ def build_cases(work: Path, eth: Path, p: dict, only: set[str] | None) -> list[C
                 "all",
             ],
             expect="interrupt",
-            ready=_and_then(_opened(eth), 1.0),
+            # Its files are read in a blink (the open files are seldom seen): a few
+            # seconds in, it is evaluating.
+            ready=_after(4.0),
         )
     )
     cases.append(
