@@ -97,6 +97,8 @@ class SamplingConfig:
             overlap's gradient.
         refine_after: seconds of the future left as predicted: an overlap that near is
             one the history already commits the agents to.
+        refine_move: the most one step moves a point, metres (``refine_steps`` times it
+            bounds how far a future is moved).
     """
 
     samples: int = 0
@@ -112,6 +114,7 @@ class SamplingConfig:
     refine_steps: int = 0
     refine_weight: float = 1.0
     refine_after: float = 0.0
+    refine_move: float = 0.1
 
     def __post_init__(self) -> None:
         if not (0 <= self.samples <= MAX_SAMPLES and 0 <= self.joint_samples <= MAX_SAMPLES):
@@ -125,6 +128,8 @@ class SamplingConfig:
             raise ValueError("joint_spread must be > 0 and joint_collision_weight >= 0")
         if not 0 <= self.refine_steps <= 1_000 or not self.refine_weight > 0:
             raise ValueError("refine_steps must be from 0 to 1,000 and refine_weight > 0")
+        if not self.refine_move > 0:
+            raise ValueError(f"refine_move must be > 0 metres, got {self.refine_move}")
         if not self.refine_after >= 0:
             raise ValueError(f"refine_after must be >= 0 seconds, got {self.refine_after}")
         for name, choices in (

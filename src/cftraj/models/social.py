@@ -333,6 +333,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             steps=sc.refine_steps,
             weight=sc.refine_weight,
             keep_first=int(round(sc.refine_after / self.context.dt)),
+            max_move=sc.refine_move,
         )
         gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
         return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
