@@ -327,13 +327,13 @@ def check_not_an_input(
         CftrajError: naming the output, the input and what writing there would do.
     """
     path = Path(path)
-    out = os.path.realpath(path)
+    out, node = os.path.realpath(path), _inode(path)
     for inp in inputs:
         if inp is None:
             continue
         src = Path(inp)
         real = os.path.realpath(src)
-        same = _inode(path) is not None and _inode(path) == _inode(src)
+        same = node is not None and node == _inode(src)
         if same or out == real or (inside and _is_within(out, real)):
             noun = "folder" if src.is_dir() else "file"
             kind = "is" if same or out == real else "is inside"
