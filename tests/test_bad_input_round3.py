@@ -187,3 +187,24 @@ def test_hints_that_fit(tmp_path: Path) -> None:
     tracks.write_text("frame,agentid,x,y\n0,1,0,0\n")
     with pytest.raises(CftrajError, match="did you mean 'agentid'"):
         load_tracks(tracks, dt=0.1)
+
+
+def test_the_agents_at_the_last_frame_are_counted_before_the_file_is_parsed(
+    tmp_path: Path,
+) -> None:
+    from cftraj.data.table import last_frame_agents
+
+    tracks = _tracks(tmp_path / "t.csv", n_agents=5)
+    df = pd.read_csv(tracks)
+    df = df[~((df.agent_id == 4) & (df.frame == df.frame.max()))]  # one gone at the end
+    df.rename(columns={"frame": "Frame"}).to_csv(tracks, index=False)
+    assert last_frame_agents(tracks) is None  # other spelling: the full load decides
+    df.to_csv(tracks, index=False)
+    assert last_frame_agents(tracks) == 4
+    df.to_parquet(tmp_path / "t.parquet")
+    assert last_frame_agents(tmp_path / "t.parquet") == 4
+    df.to_csv(tmp_path / "t.tsv", sep="\t", index=False)
+    assert last_frame_agents(tmp_path / "t.tsv") == 4
+    (tmp_path / "t16.csv").write_bytes(df.to_csv(index=False).encode("utf-16"))
+    assert last_frame_agents(tmp_path / "t16.csv") is None
+    assert last_frame_agents(tmp_path / "missing.csv") is None

@@ -62,12 +62,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cftraj.commands._checks import model_inputs
-    from cftraj.data.table import check_dt, load_tracks
+    from cftraj.data.table import check_dt, last_frame_agents, load_tracks
     from cftraj.errors import CftrajError
     from cftraj.io import check_output_file
     from cftraj.models import get_predictor
     from cftraj.models.learned import LearnedPredictor
-    from cftraj.predict import predict_scene, prediction_table, write_predictions
+    from cftraj.predict import (
+        check_scene_size,
+        predict_scene,
+        prediction_table,
+        write_predictions,
+    )
 
     check_dt(args.dt, "--dt")
     if args.frame_step is not None and args.frame_step < 1:
@@ -88,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
         spec = predictor.context.window
     else:
         spec = _untrained_window(args)
+    # A scene too large for the model is refused before the file is parsed whole.
+    n_agents = last_frame_agents(args.input)
+    if n_agents is not None:
+        check_scene_size(predictor, n_agents, str(args.input))
     scene = load_tracks(args.input, dt=args.dt, frame_step=args.frame_step)
     ids, pred = predict_scene(predictor, scene, spec)
     write_predictions(prediction_table(ids, pred, spec.dt), args.out)

@@ -426,6 +426,44 @@ def load_tracks(
     )
 
 
+def last_frame_agents(path: str | Path) -> int | None:
+    """How many agents a tracks file has at its last frame, read fast (the ``frame``
+    and ``agent_id`` columns alone), so that a scene too large to predict is refused
+    before the whole file is parsed; None where the quick read does not apply (another
+    format or encoding, other column names: :func:`load_tracks` then says what is
+    wrong)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    try:
+        if suffix in (".parquet", ".pq"):
+            names = {n.strip().lower(): n for n in pq.read_schema(path).names}
+            cols = [names.get("frame"), names.get("agent_id")]
+            if None in cols:
+                return None
+            table = pq.read_table(path, columns=cols)
+        elif suffix in (".csv", ".tsv", ".txt"):
+            delimiter = "\t" if suffix == ".tsv" else ","
+            parse = pcsv.ParseOptions(delimiter=delimiter)
+            convert = pcsv.ConvertOptions(
+                include_columns=["frame", "agent_id"], include_missing_columns=False
+            )
+            table = pcsv.read_csv(path, parse_options=parse, convert_options=convert)
+            if table.num_columns != 2:
+                return None
+        else:
+            return None
+        frame, agent = table.column(0), table.column(1)
+        last = pc.max(frame)
+        return len(pc.unique(pc.filter(agent, pc.equal(frame, last))))
+    except (pa.ArrowException, OSError, ValueError, TypeError):
+        return None
+
+
 def check_dt(dt: float, where: str) -> None:
     """A time step between :data:`MIN_DT` and :data:`MAX_DT` seconds.
 

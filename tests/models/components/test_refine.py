@@ -41,9 +41,7 @@ def test_covariances_match_the_textbook_matrix() -> None:
 def test_a_colliding_pair_is_separated_and_a_far_agent_untouched() -> None:
     # Two walkers meet nearly head-on at x = 3 (step 3 of 6), 0.2 m apart sideways (the
     # discs need 0.6 m); a third walks far away.
-    batch, g = _scene(
-        [(0.0, -0.1), (6.0, 0.1), (0.0, 50.0)], [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0)]
-    )
+    batch, g = _scene([(0.0, -0.1), (6.0, 0.1), (0.0, 50.0)], [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0)])
     before = batch_collisions(batch, g[..., :2], DISCS)["pred_pred"]
     assert before.tolist() == [True, True, False]
     refined = refine_apart(batch, g, DISCS, steps=40)
