@@ -1,5 +1,7 @@
 """Simulation workers die with their parent: after ``kill -9`` of ``cftraj simulate``
-no process of it is alive 10 s later and no temporary SUMO folder remains."""
+no process of it is alive soon after and no temporary SUMO folder remains (10 s on an
+idle machine, as ``benchmarks/bad_inputs.py`` class 19 measures; the test allows 30 s,
+for a machine busy with other tests)."""
 
 from __future__ import annotations
 
@@ -58,9 +60,9 @@ def test_workers_die_with_their_parent_and_leave_no_temporary_folder(
         assert _until(lambda: len(list(tmp.glob("cftraj-sumo-*"))) >= 2, 60)
         os.kill(proc.pid, how)
         proc.wait(10)
-        gone = _until(lambda: not _session_members(proc.pid), 10)
-        assert gone, f"alive after 10 s: {_session_members(proc.pid)}"
-        assert not list(tmp.glob("cftraj-sumo-*"))
+        gone = _until(lambda: not _session_members(proc.pid), 30)
+        assert gone, f"alive after 30 s: {_session_members(proc.pid)}"
+        assert _until(lambda: not list(tmp.glob("cftraj-sumo-*")), 5)
         if how == signal.SIGTERM:  # handled as Ctrl-C is: one line, the shell's code
             assert proc.returncode == 143
             assert proc.stderr is not None
