@@ -15,7 +15,9 @@ part of the flagship contributes:
 * ``cf-lstm (paper)``: CF-LSTM without either, the paper's prediction (its mean);
 * ``cf-lstm + refine``: CF-LSTM with the refinement instead of the selection;
 * ``cf-lstm``: as packaged (the selection);
-* ``cf-lstm + joint + refine``: the selection, then the refinement.
+* ``cf-lstm + joint + refine``: the selection, then the refinement;
+* ``cf-lstm + joint + refine after 2 s``: the same with the first 2 s kept as
+  predicted (collisions that near are the history's).
 
 A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
 folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
@@ -53,8 +55,10 @@ from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
 JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
-#: The test-time joint refinement (cftraj.models.components.refine).
-REFINE = {"refine_steps": 40, "refine_weight": 1.0, "refine_after": 0.0}
+#: The test-time joint refinement (cftraj.models.components.refine), chosen on the
+#: validation windows of seed 21 (docs/collisions.md); and with its first 2 s kept.
+REFINE = {"refine_steps": 200, "refine_weight": 1.0, "refine_after": 0.0}
+REFINE_AFTER_2S = {**REFINE, "refine_after": 2.0}
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,7 @@ VARIANTS = (
     Variant("cf-lstm + refine", "cf-lstm", {"joint_samples": 0, **REFINE}),
     Variant("cf-lstm", "cf-lstm"),
     Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
+    Variant("cf-lstm + joint + refine after 2 s", "cf-lstm", REFINE_AFTER_2S),
 )
 
 
