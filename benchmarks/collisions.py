@@ -203,12 +203,12 @@ def main() -> None:
         json.loads(args.cache.read_text()) if args.cache is not None and args.cache.is_file()
         else {}
     )  # fmt: skip
-    parts, results = [], {}
+    datasets = []
     for data_dir in args.data_dir:
         manifest_path = data_dir / "manifest.json"
         manifest = json.loads(manifest_path.read_text())
         manifest_sha = hashlib.sha256(manifest_path.read_bytes()).hexdigest()
-        per_source = []
+        rows_by_source = {}
         for source in args.runs:
             rows = {}
             for variant in VARIANTS:
@@ -222,38 +222,55 @@ def main() -> None:
                 rows[variant.label] = cache[key]
                 print(f"{data_dir} {source} {variant.label}: {rows[variant.label]} "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
-            per_source.append(rows)
-            results.setdefault(str(data_dir), {})[source] = rows
-            head = (
-                f"Seed {manifest['seed']}, {manifest['generator']['clips']:,} clips "
-                f"(`{data_dir}`, {args.part} part), weights `{source}`, average of the "
-                "four scenarios:"
-            )
-            parts.append(head + "\n\n" + table(rows))
-        if len(per_source) > 1:
-            head = (
-                f"Seed {manifest['seed']} (`{data_dir}`), mean ± std over the "
-                f"{len(per_source)} sources {', '.join(f'`{s}`' for s in args.runs)}:"
-            )
-            parts.append(head + "\n\n" + seed_table(per_source))
-    if len(args.data_dir) > 1:
-        seeds = [json.loads((d / "manifest.json").read_text())["seed"] for d in args.data_dir]
-        for source in args.runs:
-            runs = [results[str(d)][source] for d in args.data_dir]
-            parts.append(
-                f"Mean ± std over the datasets of seeds {', '.join(map(str, seeds))} "
-                f"({args.part} parts), weights `{source}`:\n\n" + seed_table(runs)
-            )
+            rows_by_source[source] = rows
+        datasets.append(
+            {
+                "data_dir": data_dir.name,
+                "seed": manifest["seed"],
+                "clips": manifest["generator"]["clips"],
+                "rows": rows_by_source,
+            }
+        )
     command = "python benchmarks/collisions.py " + " ".join(
-        ["--data-dir", *map(str, args.data_dir), "--runs", *args.runs, "--part", args.part]
-    )
-    parts.append(f"Reproduce: `{command}`")
-    text = "\n\n".join(parts) + "\n"
+        ["--data-dir", *(d.name for d in args.data_dir), "--runs", *args.runs, "--part",
+         args.part]
+    )  # fmt: skip
+    results = {"part": args.part, "runs": args.runs, "datasets": datasets, "command": command}
+    text = render(results)
     print(text)
     if args.out is not None:
         with atomic_path(args.out) as tmp:
             tmp.write_text(text)
         write_json_atomic(args.out.with_suffix(".json"), results)
+
+
+def render(results: dict) -> str:
+    """The markdown of a results file this script wrote (its ``.json``): one table per
+    dataset and source, the mean ± std over sources and over datasets, the command."""
+    part, runs, datasets = results["part"], results["runs"], results["datasets"]
+    parts = []
+    for d in datasets:
+        for source in runs:
+            head = (
+                f"Seed {d['seed']}, {d['clips']:,} clips (`{d['data_dir']}`, {part} part), "
+                f"weights `{source}`, average of the four scenarios:"
+            )
+            parts.append(head + "\n\n" + table(d["rows"][source]))
+        if len(runs) > 1:
+            head = (
+                f"Seed {d['seed']} (`{d['data_dir']}`), mean ± std over the {len(runs)} "
+                f"sources {', '.join(f'`{s}`' for s in runs)}:"
+            )
+            parts.append(head + "\n\n" + seed_table([d["rows"][s] for s in runs]))
+    if len(datasets) > 1:
+        seeds = ", ".join(str(d["seed"]) for d in datasets)
+        for source in runs:
+            parts.append(
+                f"Mean ± std over the datasets of seeds {seeds} ({part} parts), weights "
+                f"`{source}`:\n\n" + seed_table([d["rows"][source] for d in datasets])
+            )
+    parts.append(f"Reproduce: `{results['command']}`")
+    return "\n\n".join(parts) + "\n"
 
 
 if __name__ == "__main__":
