@@ -128,3 +128,19 @@ def test_ablation_labels_known_and_free_form() -> None:
         _ablations("l1_wieght=0.1", ABLATIONS)
     with pytest.raises(CftrajError, match="l1_weight"):
         _ablations("l1_weight=-1", ABLATIONS)
+
+
+def test_the_summary_shows_a_sampling_model_by_its_best_of_k_too() -> None:
+    from cftraj.bench.report import summary_lines
+
+    def entry(variant: str, ade: float, **extra: object) -> dict:
+        metrics = {"ade": ade, "rmse": {"5.0": 3 * ade}, **extra}
+        metrics["collision_rate"] = {"pred_pred": 0.1, "pred_gt": 0.1, "gt": 0.0}
+        return {"model": variant, "variant": variant, "seed": 0, "dataset": "synthetic",
+                "split": "average", "n_trajectories": 10, "metrics": metrics}  # fmt: skip
+
+    lines = summary_lines([entry("cv", 4.0), entry("s-gan", 10.2, min_ade=1.8, k=20)])
+    assert "minADE (K)" in lines[0]
+    gan = next(line for line in lines if line.startswith("s-gan"))
+    assert gan.split()[1] == "10.200" and gan.endswith("1.800 (20)")
+    assert next(line for line in lines if line.startswith("cv")).endswith("-")

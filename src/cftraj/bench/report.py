@@ -312,26 +312,30 @@ def report_tables(entries: Sequence[Entry]) -> list[tuple[str, str]]:
 
 
 def summary_lines(entries: Sequence[Entry]) -> list[str]:
-    """A one-screen summary: per model, average ADE, last-horizon RMSE and collision rates."""
+    """A one-screen summary: per model, average ADE, last-horizon RMSE and collision
+    rates; and for the models that sample, the best of their K samples per agent
+    (minADE), so that a generative model's one random sample is not all it shows."""
     splits = _splits(entries)
     split = "average" if "average" in splits else splits[0]
     horizons = _horizons(entries)
     lines = [
         f"{'model':<28} {'ADE':>7} {'RMSE@' + horizons[-1] if horizons else 'RMSE':>9} "
-        f"{'coll pp%':>9} {'coll pg%':>9}"
+        f"{'coll pp%':>9} {'coll pg%':>9} {'minADE (K)':>12}"
     ]
     ade = aggregate(entries, "ade")
     rmse = aggregate(entries, "rmse", horizons[-1]) if horizons else {}
     pp = aggregate(entries, "collision_rate", "pred_pred", scale=100)
     pg = aggregate(entries, "collision_rate", "pred_gt", scale=100)
+    min_ade, k = aggregate(entries, "min_ade"), aggregate(entries, "k")
 
     def fmt(a: dict, v: str, d: int) -> str:
         s = a.get((v, split))
         return f"{s[0]:.{d}f}" if s else "-"
 
     for v in _variants(entries, None):
+        best = f"{fmt(min_ade, v, 3)} ({fmt(k, v, 0)})" if (v, split) in min_ade else "-"
         cells = f"{fmt(ade, v, 3):>7} {fmt(rmse, v, 3):>9} {fmt(pp, v, 2):>9} {fmt(pg, v, 2):>9}"
-        lines.append(f"{v:<28} {cells}")
+        lines.append(f"{v:<28} {cells} {best:>12}")
     return lines
 
 
