@@ -23,7 +23,6 @@ from cftraj.data.registry import CollisionGeometry
 from cftraj.losses.collision import soft_overlap_penalty
 from cftraj.losses.nce import info_nce
 from cftraj.losses.point import masked_mean_distance, masked_mean_sq_error, window_weights
-from cftraj.metrics.collisions import headings_from_motion
 from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.base import register_model
 from cftraj.models.components import (
@@ -44,6 +43,7 @@ from cftraj.models.components import (
     last_position,
     nce_locations,
     occupied_variant,
+    overlap_geometry,
     polar_samples,
     refine_apart,
 )
@@ -459,16 +459,10 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         pred = batch.padded(out.mean)
         pred_ok = batch.padded(rows, False)[..., None].expand(-1, -1, n_fut)
         kw: dict[str, Any] = {
-            "kind": geom.kind,
+            **overlap_geometry(batch, geom),
             "margin": cfg.collision_margin,
             "temperature": cfg.collision_temperature,
         }
-        if geom.kind == "circle":
-            kw["radius"] = geom.radius
-        else:
-            kw["length"] = batch.padded(batch.extent[:, 0])
-            kw["width"] = batch.padded(batch.extent[:, 1])
-            kw["heading0"] = batch.padded(headings_from_motion(batch.hist, batch.hist_valid)[:, -1])
         total: Tensor | float = 0.0
         picked = batch.padded(rows, False)
         for key, weight, others in (

@@ -54,7 +54,7 @@ from cftraj.models.components.pooling import (
     social_tensor,
     window_pairs,
 )
-from cftraj.models.components.refine import covariances, refine_apart
+from cftraj.models.components.refine import covariances, overlap_geometry, refine_apart
 
 __all__ = [
     "AugmentConfig",
@@ -101,6 +101,7 @@ __all__ = [
     "occupied_variant",
     "polar_samples",
     "refine_apart",
+    "overlap_geometry",
     "covariances",
     "relative_history",
     "rotate_gaussian",

@@ -32,7 +32,7 @@ from cftraj.losses.collision import soft_overlap_penalty
 from cftraj.metrics.collisions import headings_from_motion
 from cftraj.models.components.joint import joint_collisions
 
-__all__ = ["covariances", "refine_apart"]
+__all__ = ["covariances", "overlap_geometry", "refine_apart"]
 
 
 def covariances(gaussian: Tensor) -> Tensor:
@@ -43,7 +43,10 @@ def covariances(gaussian: Tensor) -> Tensor:
     return torch.stack([torch.stack([sx * sx, cxy], -1), torch.stack([cxy, sy * sy], -1)], -2)
 
 
-def _geometry_kwargs(batch: SceneBatch, geometry: CollisionGeometry) -> dict[str, Any]:
+def overlap_geometry(batch: SceneBatch, geometry: CollisionGeometry) -> dict[str, Any]:
+    """The keyword arguments of :func:`~cftraj.losses.collision.soft_overlap_penalty`
+    that describe ``batch``'s agents under ``geometry``: the discs' radius, or the
+    boxes' padded ``(B, A)`` lengths, widths and headings before any motion."""
     if geometry.kind == "circle":
         return {"kind": "circle", "radius": geometry.radius}
     heading0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
@@ -90,7 +93,7 @@ def refine_apart(
     ok = batch.padded(torch.ones(batch.num_rows, dtype=torch.bool, device=mu.device), False)
     ok = ok[..., None].expand(-1, -1, n_fut).clone()
     ok[..., :keep_first] = False
-    kw = _geometry_kwargs(batch, geometry)
+    kw = overlap_geometry(batch, geometry)
     x, counts = mu.clone(), before
     for _ in range(steps):
         with torch.enable_grad():
