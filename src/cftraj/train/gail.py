@@ -38,9 +38,8 @@ from cftraj.data.batch import collate_windows
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
 from cftraj.io import atomic_path, write_json_atomic
-from cftraj.models import build_model
 from cftraj.models.baselines.gail import GAILPredictor, require_rl
-from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, ModelContext, save_model
+from cftraj.models.learned import WEIGHTS_FILE, LearnedModel, save_model
 from cftraj.progress import progress_bar
 from cftraj.provenance import fingerprint, versions
 from cftraj.train.common import safe_load_checkpoint
@@ -294,12 +293,7 @@ def train_gail(job: TrainJob) -> Path:
     torch.manual_seed(tc.seed)
     train_ws = job.info.load(job.data_dir, job.split, "train")
     val_ws = job.info.load(job.data_dir, job.split, "val")
-    if train_ws.num_windows == 0 or val_ws.num_windows == 0:
-        raise CftrajError(
-            f"{job.info.name}/{job.split}: no training or validation windows in {job.data_dir}"
-        )
-    context = ModelContext.of(job.info, train_ws)
-    model = build_model(job.model, job.run_cfg["model_config"], context, job.run_cfg["sample"])
+    model = job.build(train_ws, val_ws)
     assert isinstance(model, GAILPredictor)
     write_config(out, job.run_cfg)
     session = GAILSession(model, train_ws, tc.seed, out / "logs" / "imitation")

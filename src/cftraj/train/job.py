@@ -13,7 +13,10 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from cftraj.data.registry import DatasetInfo
-from cftraj.models.learned import LearnedModel
+from cftraj.data.windows import WindowSet
+from cftraj.errors import CftrajError
+from cftraj.models import build_model
+from cftraj.models.learned import LearnedModel, ModelContext
 from cftraj.train.config import TrainConfig
 
 __all__ = ["Devices", "TrainJob", "Trainer"]
@@ -64,6 +67,19 @@ class TrainJob:
     teacher: Path | None = None
     devices: Devices = Devices()
     progress: bool = True
+
+    def build(self, train_ws: WindowSet, val_ws: WindowSet) -> LearnedModel:
+        """The model the job trains, on the context of its training windows, from its
+        run config's ``model_config`` and ``sample``; refused where either part holds
+        no window."""
+        if train_ws.num_windows == 0 or val_ws.num_windows == 0:
+            raise CftrajError(
+                f"{self.info.name}/{self.split}: no training or validation windows in "
+                f"{self.data_dir}"
+            )
+        cfg = self.run_cfg
+        context = ModelContext.of(self.info, train_ws)
+        return build_model(self.model, cfg["model_config"], context, cfg["sample"])
 
 
 class Trainer(Protocol):

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from cftraj.errors import CftrajError
-from cftraj.models import build_model, load_model
-from cftraj.models.learned import LearnedModel, ModelContext, save_model
+from cftraj.models import load_model
+from cftraj.models.learned import LearnedModel, save_model
 from cftraj.provenance import fingerprint, versions
 from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.config import TrainConfig
@@ -61,16 +61,9 @@ class LightningTrainer:
             num_workers=tc.num_workers,
         )  # fmt: skip
         train_ws, val_ws = dm.windows("train"), dm.windows("val")
-        if train_ws.num_windows == 0 or val_ws.num_windows == 0:
-            raise CftrajError(
-                f"{job.info.name}/{job.split}: no training or validation windows in {job.data_dir}"
-            )
-        cfg = job.run_cfg
-        model = build_model(
-            job.model, cfg["model_config"], ModelContext.of(job.info, train_ws), cfg["sample"]
-        )
+        model = job.build(train_ws, val_ws)
         _attach_teacher(model, job.teacher)
-        write_config(job.out, cfg)
+        write_config(job.out, job.run_cfg)
         monitor = f"val_{tc.monitor or model.monitor}"
         budget = step_budget(tc, train_ws.num_windows, job.devices.world_size())
         ckpt_dir = job.out / "checkpoints"
