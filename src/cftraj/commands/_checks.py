@@ -14,9 +14,9 @@ def model_inputs(args: argparse.Namespace) -> list[Path]:
     ``--pretrained`` the packaged models' folder."""
     inputs = [args.checkpoint] if getattr(args, "checkpoint", None) is not None else []
     if getattr(args, "pretrained", False):
-        from importlib import resources
+        from cftraj.models.pretrained import pretrained_root
 
-        inputs.append(Path(str(resources.files("cftraj") / "pretrained")))
+        inputs.append(pretrained_root())
     return inputs
 
 

@@ -21,14 +21,20 @@ __all__ = [
     "MANIFEST",
     "available_pretrained",
     "pretrained_provenance",
+    "pretrained_root",
     "verify_pretrained",
 ]
 
 MANIFEST = "manifest.json"
 
 
+def pretrained_root() -> Path:
+    """The folder of the packaged models, inside the installed package."""
+    return Path(str(resources.files("cftraj") / "pretrained"))
+
+
 def _root(root: str | Path | None) -> Path:
-    return Path(str(resources.files("cftraj") / "pretrained")) if root is None else Path(root)
+    return pretrained_root() if root is None else Path(root)
 
 
 def _manifest(root: Path) -> dict[str, Any]:
