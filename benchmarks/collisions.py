@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -137,13 +138,18 @@ def _worst_over_cv(row: dict, cv: dict) -> float:
     return max(row["ade_by_split"][s] / cv["ade_by_split"][s] for s in cv["ade_by_split"])
 
 
+def _num(value: float) -> str:
+    """A rate with two decimals, or a dash where there is none (no samples)."""
+    return "–" if math.isnan(value) else f"{value:.2f}"
+
+
 def table(rows: dict[str, dict[str, float]]) -> str:
     ref, cv = rows["cs-lstm"], rows["cv"]
     lines = [HEAD]
     for label, r in rows.items():
         lines.append(
             f"| {label} | {r['pred_pred']:.2f} | {r['pred_pred'] / r['gt']:.1f} | "
-            f"{r['pred_gt']:.2f} | {r['recall']:.2f} | {r['false']:.2f} | {r['samples']:.2f} | "
+            f"{r['pred_gt']:.2f} | {r['recall']:.2f} | {r['false']:.2f} | {_num(r['samples'])} | "
             f"{r['ade']:.3f} | {_worst_over_cv(r, cv):.3f} | {r['rmse5']:.3f} | "
             f"{r['rmse5'] / ref['rmse5']:.3f} |"
         )
@@ -151,6 +157,8 @@ def table(rows: dict[str, dict[str, float]]) -> str:
 
 
 def _mean_std(values: list[float], digits: int) -> str:
+    if any(math.isnan(v) for v in values):
+        return "–"  # no samples to count
     t = torch.tensor(values, dtype=torch.float64)
     std = t.std().item() if len(values) > 1 else 0.0
     return f"{t.mean().item():.{digits}f} ± {std:.{digits}f}"
