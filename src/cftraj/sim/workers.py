@@ -40,6 +40,9 @@ class ParentGone(BaseException):
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
+    # Once: a second SIGTERM (the parent-death signal and the watchdog both send one)
+    # must not cut the first one's clean-up short and leave its folder behind.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if _busy:
         raise ParentGone
     os._exit(_TERMINATED)
