@@ -52,5 +52,6 @@ nav:
       - "Collisions on seeds 22-24": results/collisions-seeds-22-24.md
       - Speed: speed.md
       - Reliability: reliability.md
+  - Reproducing: reproducing.md
   - Architecture: architecture.md
   - API reference: api.md

@@ -1,4 +1,4 @@
-"""Importing the scripts under ``benchmarks/`` (not a package) for their tests."""
+"""Importing the scripts under ``benchmarks/PURPOSE/`` (not a package) for their tests."""
 
 from __future__ import annotations
 
@@ -10,15 +10,22 @@ from types import ModuleType
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
+def benchmark_path(name: str) -> Path:
+    """``benchmarks/PURPOSE/NAME.py``, whichever purpose's folder holds it."""
+    found = sorted(BENCHMARKS.glob(f"*/{name}.py"))
+    if len(found) != 1:
+        raise ValueError(f"{len(found)} scripts named {name}.py under {BENCHMARKS}")
+    return found[0]
+
+
 def load_benchmark(name: str) -> ModuleType:
-    """The module of ``benchmarks/NAME.py``; its folder goes on ``sys.path`` so that a
-    script can import its siblings, as it does when run.  A script named like a module
-    of the standard library would replace it in ``sys.modules``, so that is refused."""
+    """The module of ``benchmarks/PURPOSE/NAME.py``.  The scripts import nothing but the
+    package (their shared helpers live in :mod:`cftraj.bench`), so nothing goes on
+    ``sys.path``.  A script named like a module of the standard library would replace it
+    in ``sys.modules``, so that is refused."""
     if name in sys.stdlib_module_names:
-        raise ValueError(f"benchmarks/{name}.py shadows the standard library's {name!r}")
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+        raise ValueError(f"benchmarks/*/{name}.py shadows the standard library's {name!r}")
+    spec = importlib.util.spec_from_file_location(name, benchmark_path(name))
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses look their module up while it loads

@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="torch intra-op threads (default 1: at these model sizes extra threads gave "
         "no speed-up on 2 cores and a large slow-down when the cores are shared; see "
-        "benchmarks/inference_latency.py --threads)",
+        "benchmarks/perf/inference_latency.py --threads)",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:

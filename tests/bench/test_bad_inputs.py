@@ -1,4 +1,4 @@
-"""benchmarks/bad_inputs.py: the verdict of each run, from its exit code and stderr."""
+"""benchmarks/qa/bad_inputs.py: the verdict of each run, from its exit code and stderr."""
 
 from __future__ import annotations
 

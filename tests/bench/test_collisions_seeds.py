@@ -1,4 +1,4 @@
-"""benchmarks/collisions.py: the table over training seeds and the cache's key."""
+"""benchmarks/studies/collisions.py: the table over training seeds and the cache's key."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import statistics
 
 import torch
 
+from cftraj.bench import collisions_page
 from tests._benchmarks import load_benchmark
 
 collisions = load_benchmark("collisions")
@@ -22,7 +23,7 @@ def _rows(cs: float, cf: float, rmse_cs: float, rmse_cf: float, gt: float) -> di
 
 def test_seed_table_takes_each_ratio_seed_by_seed() -> None:
     seeds = [_rows(20.0, 10.0, 10.0, 10.0, 1.0), _rows(10.0, 8.0, 8.0, 8.4, 2.0)]
-    text = collisions.seed_table(seeds)
+    text = collisions_page.seed_table(seeds)
     cf = next(line for line in text.splitlines() if line.startswith("| cf-lstm"))
     cells = [c.strip() for c in cf.strip("|").split("|")]
     # Mean of the per-seed ratios to the truth 10 and 4, not the ratio of the means.

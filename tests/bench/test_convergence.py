@@ -1,4 +1,4 @@
-"""benchmarks/convergence.py: the ``cftraj train`` command it builds per model."""
+"""benchmarks/studies/convergence.py: the ``cftraj train`` command it builds per model."""
 
 from __future__ import annotations
 

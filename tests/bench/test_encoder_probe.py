@@ -1,4 +1,4 @@
-"""benchmarks/encoder_probe.py: the linear probe and the empty-grid switch."""
+"""benchmarks/studies/encoder_probe.py: the linear probe and the empty-grid switch."""
 
 from __future__ import annotations
 

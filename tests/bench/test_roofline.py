@@ -1,4 +1,4 @@
-"""The FLOP accounting of ``benchmarks/roofline.py``, against hand-worked counts."""
+"""The FLOP accounting of ``benchmarks/perf/roofline.py``, against hand-worked counts."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""benchmarks/seed_means.py: mean ± std over training seeds of evaluation files."""
+"""benchmarks/release/seed_means.py: mean ± std over training seeds of evaluation files."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""benchmarks/seed_tables.py: the README's tables from evaluation files."""
+"""benchmarks/release/seed_tables.py: the README's tables from evaluation files."""
 
 from __future__ import annotations
 
@@ -63,3 +63,24 @@ def test_all_four_and_refusals(tmp_path: Path) -> None:
     (tmp_path / "one.json").write_text(json.dumps({"split": "highway", "metrics": {}}))
     with pytest.raises(SystemExit, match="--split all"):
         seed_tables.load(tmp_path, ["one"])
+
+
+def test_the_tables_are_written_as_the_results_page_renders_them(tmp_path: Path) -> None:
+    from cftraj.bench.tables import read_table
+
+    _write(tmp_path, "cv", [1.0, 1.5, 6.0, 8.0], [4.0, 6.0, 20.0, 26.0])
+    _write(tmp_path, "v-lstm", [1.1, 1.0, 3.0, 5.0], [4.4, 5.0, 14.0, 18.0])
+    results = seed_tables.load(tmp_path, ["cv", "v-lstm"])
+    paths = seed_tables.write_tables(results, set(), tmp_path / "t", "seed-9", "cmd")
+    assert [p.name for p in paths] == [
+        f"seed-9-{s}.json" for s in ("ade", "rmse-5s", "pred-pred", "pred-gt", "against-cv")
+    ]
+    ade = read_table(paths[0])
+    assert ade.command == "cmd" and ade.about == "ADE (m)"
+    assert ade.rows[1] == ("local", "1.500", "**1.000**")
+    assert ade.markdown() in seed_tables.render(results, set())
+    # The committed page's tables have the same shape as those written here.
+    committed = read_table(
+        Path(__file__).resolve().parents[2] / "docs/results/tables/results/seed-1-ade.json"
+    )
+    assert committed.columns[0] == ade.columns[0] and committed.align[:2] == ade.align[:2]

@@ -1,4 +1,4 @@
-"""The statistics of ``benchmarks/teacher_separability.py``, on hand-worked numbers."""
+"""The statistics of ``benchmarks/studies/teacher_separability.py``, on hand-worked numbers."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Simulation workers die with their parent: after ``kill -9`` of ``cftraj simulate``
 no process of it is alive soon after and no temporary SUMO folder remains (10 s on an
-idle machine, as ``benchmarks/bad_inputs.py`` class 19 measures; the test allows 30 s,
+idle machine, as ``benchmarks/qa/bad_inputs.py`` class 19 measures; the test allows 30 s,
 for a machine busy with other tests)."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The command-line reference page, written from the argument parser itself, so that it
-cannot drift from the options (``docs/cli.md``; ``benchmarks/render_docs.py`` writes it,
+cannot drift from the options (``docs/cli.md``; ``benchmarks/release/render_docs.py`` writes it,
 ``tests/test_docs.py`` checks it)."""
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def cli_reference(parser: argparse.ArgumentParser) -> str:
         "# Command-line reference",
         "",
         "Every command and option, as `cftraj COMMAND --help` gives them (written from the",
-        "argument parser by `python benchmarks/render_docs.py`). `--threads N` is taken",
+        "argument parser by `python benchmarks/release/render_docs.py`). `--threads N` is taken",
         "before or after the command.",
         "",
     ]

@@ -231,7 +231,7 @@ class OccupiedSocialConvPooling(SocialConvPooling):
     * The social tensor is scattered longitudinal-cell-major, so its ``(R, D, n_lon,
       n_lat)`` view is already channels-last in memory: the convolutions read it without
       a transposing copy and take oneDNN's channels-last path (about twice as fast on CPU
-      as the default layout for these shapes, measured by ``benchmarks/train_throughput.py``'s
+      as the default layout for these shapes, measured by ``benchmarks/perf/train_throughput.py``'s
       profile).
     """
 

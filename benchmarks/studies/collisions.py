@@ -1,0 +1,194 @@
+"""The flagship's collisions against CS-LSTM's, per training seed and over seeds.
+
+    python benchmarks/studies/collisions.py --data-dir /tmp/syn_s1 /tmp/syn_s2 \
+        [--runs packaged /tmp/seed1 /tmp/seed2] [--out /tmp/collisions.md] \
+        [--cache /tmp/collisions-cache.json]
+
+Evaluates, on every split of each dataset's test part (``--part val``: its validation
+part, to choose settings), constant velocity and CS-LSTM and CF-LSTM of each ``--runs``
+source, each as trained, and test-time variants of the same weights, which say what each
+part of the flagship contributes:
+
+* ``cs-lstm + joint``: CS-LSTM with the flagship's test-time joint selection (20
+  coherent joint samples, 2 nats per colliding agent, spread 0.25);
+* ``cs-lstm + refine``: CS-LSTM with the test-time joint refinement (``REFINE``);
+* ``cf-lstm (paper)``: CF-LSTM without either, the paper's prediction (its mean);
+* ``cf-lstm + refine``: CF-LSTM with the refinement instead of the selection;
+* ``cf-lstm``: as packaged (the selection);
+* ``cf-lstm + joint + refine``: the selection, then the refinement;
+* ``cf-lstm + joint + refine after 2 s``: the same with the first 2 s kept as
+  predicted (collisions that near are the history's).
+
+A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
+folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
+
+Prints, and writes with ``--out``, one markdown table per dataset and source:
+prediction-vs-prediction and prediction-vs-ground-truth collision rates with the ground
+truth's own rate and the ratio to it, the pred-pred collision recall of the truly
+colliding rows and the false collisions (pooled over the four scenarios' rows), the
+joint samples' collision rate, ADE, the worst scenario's ADE over constant velocity's,
+and RMSE at 5 s with its ratio to CS-LSTM's; the rates are averages of the four
+scenarios.  With several datasets (seeds), a last table per source gives each
+variant's mean ± std over them.  With several sources, a last table per
+dataset gives each variant's mean ± std over them, the ratios taken seed by seed.
+``--cache`` keeps every evaluation, keyed by the data's manifest, the variant and a
+digest of the weights, so that a later call with more sources evaluates only those.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from cftraj.bench.collisions_page import render
+from cftraj.data.registry import get_dataset
+from cftraj.evaluate import evaluate_splits
+from cftraj.io import atomic_path, write_json_atomic
+from cftraj.models import get_predictor, load_predictor
+from cftraj.results import with_averages
+from cftraj.sampling import update
+
+#: The flagship's test-time joint selection (configs/cf-lstm.yaml).
+JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
+#: The test-time joint refinement (cftraj.models.components.refine), chosen on the
+#: validation windows of seed 21 (docs/collisions.md); and with its first 2 s kept.
+REFINE = {"refine_steps": 200, "refine_weight": 1.0, "refine_after": 0.0}
+REFINE_AFTER_2S = {**REFINE, "refine_after": 2.0}
+
+
+@dataclass(frozen=True)
+class Variant:
+    label: str
+    model: str
+    overrides: dict[str, object] = field(default_factory=dict)
+
+
+VARIANTS = (
+    Variant("cv", "cv"),
+    Variant("cs-lstm", "cs-lstm"),
+    Variant("cs-lstm + joint", "cs-lstm", JOINT),
+    Variant("cs-lstm + refine", "cs-lstm", REFINE),
+    Variant("cf-lstm (paper)", "cf-lstm", {"joint_samples": 0}),
+    Variant("cf-lstm + refine", "cf-lstm", {"joint_samples": 0, **REFINE}),
+    Variant("cf-lstm", "cf-lstm"),
+    Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
+    Variant("cf-lstm + joint + refine after 2 s", "cf-lstm", REFINE_AFTER_2S),
+)
+
+
+PACKAGED = "packaged"
+
+
+def load(variant: Variant, source: str) -> object:
+    if variant.model == "cv":
+        return get_predictor("cv")
+    if source == PACKAGED:
+        predictor = get_predictor(variant.model, pretrained=True)
+    else:
+        predictor = load_predictor(Path(source) / variant.model)
+    update(predictor, **variant.overrides)
+    return predictor
+
+
+def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
+    """What an evaluation depends on: the data, the variant's settings and the weights."""
+    digest = hashlib.sha256()
+    if isinstance(predictor, torch.nn.Module):
+        for name, tensor in predictor.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    settings = json.dumps(variant.overrides, sort_keys=True)
+    return f"{manifest_sha}|{variant.model}|{settings}|{digest.hexdigest()}"
+
+
+def averages(predictor: object, data_dir: Path, part: str = "test") -> dict[str, float]:
+    info = get_dataset("synthetic")
+    entries = evaluate_splits(predictor, info, data_dir, list(info.splits), part=part)
+    ade = {e["split"]: e["metrics"]["ade"] for e in entries}
+    m = next(e for e in with_averages(entries) if e["split"] == "average")["metrics"]
+    samples = m.get("collision_rate_samples", {}).get("pred_pred")
+    return {
+        "pred_pred": 100 * m["collision_rate"]["pred_pred"],
+        "pred_gt": 100 * m["collision_rate"]["pred_gt"],
+        "gt": 100 * m["collision_rate"]["gt"],
+        "recall": m["collision_recall"]["pred_pred"] or 0.0,
+        "false": 100 * m["collision_false_rate"]["pred_pred"],
+        "samples": float("nan") if samples is None else 100 * samples,
+        "ade": m["ade"],
+        "ade_by_split": ade,  # type: ignore[dict-item]
+        "rmse5": m["rmse"]["5.0"],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data-dir", nargs="+", required=True, type=Path)
+    ap.add_argument(
+        "--runs",
+        nargs="+",
+        default=[PACKAGED],
+        help=f"sources: {PACKAGED!r} or folders holding cs-lstm/ and cf-lstm/ runs",
+    )
+    ap.add_argument("--out", type=Path, default=None, help="markdown file written")
+    ap.add_argument("--cache", type=Path, default=None, help="JSON of evaluations kept")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--part", choices=("test", "val"), default="test")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    for source in args.runs:
+        for model in ("cs-lstm", "cf-lstm"):
+            if source != PACKAGED and not (Path(source) / model).is_dir():
+                raise SystemExit(f"{source}: no run folder {model}/ (see --help)")
+    cache = (
+        json.loads(args.cache.read_text()) if args.cache is not None and args.cache.is_file()
+        else {}
+    )  # fmt: skip
+    datasets = []
+    for data_dir in args.data_dir:
+        manifest_path = data_dir / "manifest.json"
+        manifest = json.loads(manifest_path.read_text())
+        manifest_sha = hashlib.sha256(manifest_path.read_bytes()).hexdigest()
+        rows_by_source = {}
+        for source in args.runs:
+            rows = {}
+            for variant in VARIANTS:
+                predictor = load(variant, source)
+                key = cache_key(variant, predictor, manifest_sha) + f"|{args.part}"
+                t0 = time.perf_counter()
+                if key not in cache:
+                    cache[key] = averages(predictor, data_dir, args.part)
+                    if args.cache is not None:
+                        write_json_atomic(args.cache, cache)
+                rows[variant.label] = cache[key]
+                print(f"{data_dir} {source} {variant.label}: {rows[variant.label]} "
+                      f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+            rows_by_source[source] = rows
+        datasets.append(
+            {
+                "data_dir": data_dir.name,
+                "seed": manifest["seed"],
+                "clips": manifest["generator"]["clips"],
+                "rows": rows_by_source,
+            }
+        )
+    command = "python benchmarks/studies/collisions.py " + " ".join(
+        ["--data-dir", *(d.name for d in args.data_dir), "--runs", *args.runs, "--part",
+         args.part]
+    )  # fmt: skip
+    results = {"part": args.part, "runs": args.runs, "datasets": datasets, "command": command}
+    text = render(results)
+    print(text)
+    if args.out is not None:
+        with atomic_path(args.out) as tmp:
+            tmp.write_text(text)
+        write_json_atomic(args.out.with_suffix(".json"), results)
+
+
+if __name__ == "__main__":
+    main()

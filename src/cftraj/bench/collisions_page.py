@@ -1,0 +1,103 @@
+"""The collision study's page (``benchmarks/studies/collisions.py``): its results file
+rendered as markdown, one table per dataset and weights, then the means over them.
+
+``docs/results/collisions-*.md`` are rendered from the ``.json`` beside them by
+:func:`render` (``benchmarks/release/render_docs.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+HEAD = (
+    "| model | pred-pred % | × truth | pred-gt % | recall | false % | samples % | ADE (m) "
+    "| worst ADE × CV | RMSE 5 s (m) | × CS-LSTM |\n"
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+)
+
+
+def _worst_over_cv(row: dict, cv: dict) -> float:
+    """The largest ratio over the scenarios of the row's ADE to constant velocity's."""
+    return max(row["ade_by_split"][s] / cv["ade_by_split"][s] for s in cv["ade_by_split"])
+
+
+def _num(value: float) -> str:
+    """A rate with two decimals, or a dash where there is none (no samples)."""
+    return "–" if math.isnan(value) else f"{value:.2f}"
+
+
+def table(rows: dict[str, dict[str, float]]) -> str:
+    ref, cv = rows["cs-lstm"], rows["cv"]
+    lines = [HEAD]
+    for label, r in rows.items():
+        lines.append(
+            f"| {label} | {r['pred_pred']:.2f} | {r['pred_pred'] / r['gt']:.1f} | "
+            f"{r['pred_gt']:.2f} | {r['recall']:.2f} | {r['false']:.2f} | {_num(r['samples'])} | "
+            f"{r['ade']:.3f} | {_worst_over_cv(r, cv):.3f} | {r['rmse5']:.3f} | "
+            f"{r['rmse5'] / ref['rmse5']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def _mean_std(values: list[float], digits: int) -> str:
+    if any(math.isnan(v) for v in values):
+        return "–"  # no samples to count
+    t = np.asarray(values, dtype=np.float64)
+    std = float(t.std(ddof=1)) if len(values) > 1 else 0.0
+    return f"{float(t.mean()):.{digits}f} ± {std:.{digits}f}"
+
+
+def seed_table(per_run: list[dict[str, dict[str, float]]]) -> str:
+    """Each variant's mean ± std (sample std) over several evaluations (training seeds
+    or datasets); every ratio is taken within one evaluation before averaging."""
+    lines = [HEAD]
+    for label in per_run[0]:
+        col = {
+            k: [rows[label][k] for rows in per_run]
+            for k in ("pred_pred", "pred_gt", "recall", "false", "samples", "ade", "rmse5")
+        }
+        ratio = {
+            "truth": [rows[label]["pred_pred"] / rows[label]["gt"] for rows in per_run],
+            "worst": [_worst_over_cv(rows[label], rows["cv"]) for rows in per_run],
+            "rmse5": [rows[label]["rmse5"] / rows["cs-lstm"]["rmse5"] for rows in per_run],
+        }
+        lines.append(
+            f"| {label} | {_mean_std(col['pred_pred'], 2)} | {_mean_std(ratio['truth'], 1)} "
+            f"| {_mean_std(col['pred_gt'], 2)} | {_mean_std(col['recall'], 2)} "
+            f"| {_mean_std(col['false'], 2)} | {_mean_std(col['samples'], 2)} "
+            f"| {_mean_std(col['ade'], 3)} | {_mean_std(ratio['worst'], 3)} "
+            f"| {_mean_std(col['rmse5'], 3)} | {_mean_std(ratio['rmse5'], 3)} |"
+        )
+    return "\n".join(lines)
+
+
+def render(results: dict) -> str:
+    """The markdown of a results file ``benchmarks/studies/collisions.py`` wrote (its
+    ``.json``): one table per dataset and source, the mean ± std over sources and over
+    datasets, the command."""
+    part, runs, datasets = results["part"], results["runs"], results["datasets"]
+    parts = []
+    for d in datasets:
+        for source in runs:
+            head = (
+                f"Seed {d['seed']}, {d['clips']:,} clips (`{d['data_dir']}`, {part} part), "
+                f"weights `{source}`, average of the four scenarios:"
+            )
+            parts.append(head + "\n\n" + table(d["rows"][source]))
+        if len(runs) > 1:
+            head = (
+                f"Seed {d['seed']} (`{d['data_dir']}`), mean ± std over the {len(runs)} "
+                f"sources {', '.join(f'`{s}`' for s in runs)}:"
+            )
+            parts.append(head + "\n\n" + seed_table([d["rows"][s] for s in runs]))
+    if len(datasets) > 1:
+        seeds = ", ".join(str(d["seed"]) for d in datasets)
+        for source in runs:
+            parts.append(
+                f"Mean ± std over the datasets of seeds {seeds} ({part} parts), weights "
+                f"`{source}`:\n\n" + seed_table([d["rows"][source] for d in datasets])
+            )
+    parts.append(f"Reproduce: `{results['command']}`")
+    return "\n\n".join(parts) + "\n"
