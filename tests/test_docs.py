@@ -8,8 +8,8 @@ import ast
 import re
 from pathlib import Path
 
-from cftraj.commands.docs_pages import marked_pages, pages, stale_pages
 from cftraj.bench.tables import marked_tables, read_table
+from cftraj.commands.docs_pages import marked_pages, pages, stale_pages
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
