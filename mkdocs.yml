@@ -36,6 +36,7 @@ nav:
   - User guide:
       - Training: training.md
       - Collision avoidance: collisions.md
+      - The scene viewer: viewer.md
   - Datasets:
       - Synthetic (SUMO): synthetic.md
       - NGSIM: ngsim.md

@@ -30,3 +30,5 @@ def test_demo_fast_writes_the_report(tmp_path: Path) -> None:
         assert title in report
     for fig in ("horizons.png", "trajectories.png"):
         assert (out / "figures" / fig).stat().st_size > 10_000
+    for split in ("highway", "local", "intersection", "aggressive"):
+        assert f"views/{split}.html" in report and (out / "views" / f"{split}.html").is_file()

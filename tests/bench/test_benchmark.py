@@ -56,6 +56,10 @@ def test_benchmark_runs_resumes_and_reports(tmp_path: Path, toy_dataset: Dataset
     assert (tmp_path / "bm" / "figures" / "trajectories.png").stat().st_size > 1000
     assert (tmp_path / "bm" / "figures" / "curves.png").stat().st_size > 1000
     assert "figures/curves.png" in text
+    # The scene views of the most colliding windows, linked from the report.
+    views = sorted((tmp_path / "bm" / "views").glob("*.html"))
+    assert views and all(f"views/{v.name}" in text for v in views)
+    assert 'id="cftraj-data"' in views[0].read_text()
     # Provenance: versions, seeds and which test data, in the report and beside it.
     prov = json.loads((tmp_path / "bm" / "provenance.json").read_text())
     assert prov["seeds"] == [0, 1] and "torch" in prov["versions"]

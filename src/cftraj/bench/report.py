@@ -371,6 +371,7 @@ def write_report(bench: Benchmark, entries: list[Entry], command: str, elapsed_s
         bench.info.collision,
         figs / "trajectories.png",
     )
+    views = write_views(bench, bench.out / "views")
 
     lines = [
         f"# cftraj benchmark: {bench.dataset}",
@@ -400,6 +401,7 @@ def write_report(bench: Benchmark, entries: list[Entry], command: str, elapsed_s
         "",
         "![trajectory panels](figures/trajectories.png)",
         "",
+        *view_lines(views, bench.out),
         *(
             [
                 "![learning curves: validation ADE by step and by training time, training "
@@ -414,6 +416,47 @@ def write_report(bench: Benchmark, entries: list[Entry], command: str, elapsed_s
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines))
     return path
+
+
+#: Windows per scene view of the report: those with the most predicted collisions.
+VIEW_WINDOWS = 3
+
+
+def write_views(bench: Benchmark, folder: Path) -> dict[str, Path]:
+    """One scene viewer page per split drawn in the panels (``folder/SPLIT.html``): its
+    test windows with the most predicted collisions under the first panel model, every
+    panel model overlaid with 10 samples each."""
+    from cftraj.viz.scene_view import draw_samples, scene_page, telling_windows
+    from cftraj.viz.view_page import write_page
+
+    predictors = bench.panel_predictors()
+    draw_samples(predictors, 10)
+    first = next(iter(predictors.values()))
+    out = {}
+    for split, ws in bench.panel_scenes().items():
+        if ws.num_windows == 0:
+            continue
+        windows = telling_windows(first, ws, bench.info.collision, count=VIEW_WINDOWS)
+        source = f"{bench.dataset}/{split} (test part) from {bench.data_dir}"
+        data = scene_page(ws, windows, predictors, bench.info.collision,
+                          title=f"cftraj: {split}", source=source)  # fmt: skip
+        out[split] = write_page(data, folder / f"{split}.html")
+    return out
+
+
+def view_lines(views: dict[str, Path], root: Path) -> list[str]:
+    """The report's links to its scene views."""
+    if not views:
+        return []
+    links = ", ".join(f"[{s}]({p.relative_to(root).as_posix()})" for s, p in views.items())
+    return [
+        "## Scene views",
+        "",
+        f"Interactive pages (open in a browser; nothing is fetched) of the {VIEW_WINDOWS} "
+        f"test windows with the most predicted collisions per scenario, every panel model "
+        f"overlaid, with their uncertainty and samples: {links}.",
+        "",
+    ]
 
 
 def unit_seconds(entries: Sequence[Entry]) -> float:
