@@ -25,11 +25,12 @@ from cftraj.models.base import Prediction, Predictor
 #: of this many agents however large the scene.
 ROW_CHUNK = 8192
 #: The most agents predicted at once by a predictor that pools neighbours, and by one
-#: that also selects joint samples by their collisions: pairwise work grows with the
-#: square of the agents (at 3,000 agents the packaged CS-LSTM held 0.8 GB, the packaged
-#: CF-LSTM with its joint selection 9.4 GB; 1.5 GB at 1,000).
-MAX_POOLED_AGENTS = 5_000
-MAX_JOINT_AGENTS = 1_500
+#: that also selects joint samples by their collisions.  Their pairs are bounded by a grid
+#: (:mod:`cftraj.metrics.pairs`), so at a road's density time and memory grow with the
+#: agents (``benchmarks/perf/scene_scaling.py``: the packaged CF-LSTM with its joint
+#: selection held 1.5 GB at 10,000 vehicles); a denser crowd costs more per agent.
+MAX_POOLED_AGENTS = 20_000
+MAX_JOINT_AGENTS = 20_000
 #: The most agents of a scene otherwise (its rows in parts of ``ROW_CHUNK``).
 MAX_AGENTS = 1_000_000
 
@@ -43,14 +44,16 @@ def check_scene_size(predictor: Predictor, n_agents: int, where: str = "the scen
     if predictor.rows_independent:
         limit, why = MAX_AGENTS, "its rows are predicted in parts"
     elif predictor.sampling.joint_samples > 0:
-        limit, why = MAX_JOINT_AGENTS, "its joint selection checks every pair of agents"
+        limit, why = (
+            MAX_JOINT_AGENTS,
+            "its joint selection checks the pairs of agents that can meet",
+        )
     else:
-        limit, why = MAX_POOLED_AGENTS, "its pooling compares every pair of agents"
+        limit, why = MAX_POOLED_AGENTS, "its pooling pairs each agent with its neighbours"
     if n_agents > limit:
-        growth = "" if predictor.rows_independent else ", memory growing with their square"
         raise CftrajError(
             f"{where}: {n_agents:,} agents at the last frame, more than {predictor.name} "
-            f"predicts at once ({limit:,}: {why}{growth}); split the scene into parts"
+            f"predicts at once ({limit:,}: {why}); split the scene into parts"
         )
 
 

@@ -13,7 +13,11 @@ Two variants, as reported by TrajNet++:
 
 Pairwise work is ``(..., N, N, S)`` for ``S = (T - 1) * substeps + 1`` points, so the batch is
 processed in chunks of whole scenes to keep peak memory bounded (tens of MB per chunk for
-scenes of up to ~100 agents; a single scene is never split).
+scenes of up to ~100 agents; a single scene is never split).  From :data:`SPARSE_AGENTS`
+agents a scene's pairs are first bounded with a grid (:mod:`cftraj.metrics.pairs`): only
+points that can be within the collision distance at the same instant are tested, with the
+same arithmetic, so the result is identical and the work grows with the agents, not
+their square, at a fixed density.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from torch import Tensor
 
 import cftraj.geometry as geometry
 from cftraj.metrics._checks import check_points, check_positive_int, mask_or_all, shape_str
+from cftraj.metrics.pairs import near_pairs
 
 __all__ = [
     "BOX_TOLERANCE",
@@ -52,6 +57,14 @@ despite rounding. Sized for float64; in float32 positions near 1 m are only reso
 
 # Elements of the (chunk, N, N, S) pair tensors per chunk: ~16 MB per float32 temporary.
 _CHUNK_ELEMENTS = 1 << 22
+
+SPARSE_AGENTS = 48
+"""From this many agents per scene, pairs are bounded with a grid before the exact test
+(the same results; chosen by ``benchmarks/perf/scene_scaling.py``)."""
+
+# Slack on the grid's cell side over the collision distance: the grid only has to find a
+# superset of the pairs the exact test (in the input's dtype) accepts.
+_CELL_SLACK = 1e-3
 
 
 def interpolate_steps(
@@ -152,6 +165,39 @@ def _others_mask(n_agents: int, device: torch.device) -> Tensor:
     return ~torch.eye(n_agents, dtype=torch.bool, device=device)[:, :, None]
 
 
+def _valid_points(x: Tensor, ok: Tensor) -> tuple[tuple[Tensor, Tensor, Tensor], Tensor, Tensor]:
+    """The valid points of ``x`` ``(B, N, S, 2)``: their ``(scene, agent, point)`` indices,
+    coordinates and group (one group per scene and point: only simultaneous points pair)."""
+    idx = ok.nonzero(as_tuple=True)
+    return idx, x[idx], idx[0] * x.shape[2] + idx[2]
+
+
+def _sparse_first(
+    a: Tensor, a_ok: Tensor, b: Tensor, b_ok: Tensor, distance: float, test: Callable[..., Tensor],
+    point_step: Tensor, n_steps: int,
+) -> Tensor | None:  # fmt: skip
+    """``(B, N)`` first steps from the pairs of simultaneous points within ``distance``
+    (:func:`cftraj.metrics.pairs.near_pairs`) that pass ``test(scene, agent, other,
+    point, pa, pb)`` (each pair's scene, the two agents, the point and the two points'
+    coordinates), or ``None`` where the grid cannot be used."""
+    c, n = a.shape[:2]
+    ia, pa, ga = _valid_points(a, a_ok)
+    ib, pb, gb = _valid_points(b, b_ok)
+    parts = near_pairs(pa, ga, pb, gb, distance * (1 + _CELL_SLACK) + 1e-9)
+    if parts is None:
+        return None
+    out = torch.full((c * n,), n_steps, dtype=torch.int64, device=a.device)
+    for p, q in parts:
+        agent, other = ia[1][p], ib[1][q]
+        keep = agent != other  # an agent never collides with itself
+        p, q, agent, other = p[keep], q[keep], agent[keep], other[keep]
+        scene, point = ia[0][p], ia[2][p]
+        hit = test(scene, agent, other, point, pa[p], pb[q])
+        scene, agent, point = scene[hit], agent[hit], point[hit]
+        out.scatter_reduce_(0, scene * n + agent, point_step[point], "amin")
+    return out.view(c, n)
+
+
 def first_collision_step(
     traj: Tensor,
     valid: Tensor | None,
@@ -203,6 +249,15 @@ def first_collision_step(
         close &= a_ok[:, :, None] & b_ok[:, None] & not_self
         return torch.where(close, point_step, n_steps).flatten(-2).amin(-1)
 
+    def pair_test(*pair: Tensor) -> Tensor:
+        pa, pb = pair[-2:]
+        dx, dy = pa[:, 0] - pb[:, 0], pa[:, 1] - pb[:, 1]  # as in hits, pair by pair
+        return dx.square() + dy.square() <= limit_sq
+
+    def sparse_hits(a: Tensor, a_ok: Tensor, b: Tensor, b_ok: Tensor) -> Tensor:
+        first = _sparse_first(a, a_ok, b, b_ok, 2.0 * radius, pair_test, point_step, n_steps)
+        return hits(a, a_ok, b, b_ok) if first is None else first
+
     n_batch = lead.numel()
     flat = [
         pos.reshape(n_batch, n_agents, n_points, 2),
@@ -210,6 +265,11 @@ def first_collision_step(
         part.reshape(n_batch, n_agents, n_points, 2),
         part_ok.reshape(n_batch, n_agents, n_points),
     ]
+    if n_agents >= SPARSE_AGENTS:
+        per_scene = n_agents * n_points * 64  # the candidate pairs', bounded by the grid
+        return _per_agent_in_chunks(
+            sparse_hits, flat, lead, n_agents, per_scene, _CHUNK_ELEMENTS, n_steps
+        )
     return _per_agent_in_chunks(
         hits, flat, lead, n_agents, n_agents * n_agents * n_points, _CHUNK_ELEMENTS, n_steps
     )
@@ -398,6 +458,38 @@ def _first_box_overlaps(
     return out.view(-1).scatter_reduce(0, flat, point_step[k[overlap]], "amin").view_as(out)
 
 
+def _sparse_box_overlaps(
+    a: Tensor, ha: Tensor, a_ok: Tensor, b: Tensor, hb: Tensor, b_ok: Tensor,
+    lg: Tensor, wd: Tensor, *, not_self: Tensor, point_step: Tensor, n_steps: int,
+) -> Tensor:  # fmt: skip
+    """:func:`_first_box_overlaps` on the pairs of simultaneous points a grid finds
+    within the largest pair of circumscribed circles; the same filter and exact test
+    pair by pair, so the same result."""
+    reach = torch.hypot(lg, wd) / 2
+
+    def pair_test(sa: Tensor, i: Tensor, j: Tensor, k: Tensor, pa: Tensor, pb: Tensor) -> Tensor:
+        reach_pair = (reach[sa, i] + reach[sa, j]) * (1 + 1e-5) + 2 * BOX_TOLERANCE
+        dx, dy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+        near = dx.square() + dy.square() <= reach_pair.square()
+        sa, i, j, k = sa[near], i[near], j[near], k[near]
+        hit = near.clone()
+        hit[near] = boxes_overlap(
+            a[sa, i, k], ha[sa, i, k], lg[sa, i], wd[sa, i],
+            b[sa, j, k], hb[sa, j, k], lg[sa, j], wd[sa, j],
+        )  # fmt: skip
+        return hit
+
+    largest = float(reach.max()) if reach.numel() else 0.0
+    distance = 2 * largest * (1 + 1e-5) + 2 * BOX_TOLERANCE
+    first = _sparse_first(a, a_ok, b, b_ok, distance, pair_test, point_step, n_steps)
+    if first is not None:
+        return first
+    return _first_box_overlaps(
+        a, ha, a_ok, b, hb, b_ok, lg, wd,
+        not_self=not_self, point_step=point_step, n_steps=n_steps,
+    )  # fmt: skip
+
+
 def first_collision_step_boxes(
     traj: Tensor,
     valid: Tensor | None,
@@ -451,7 +543,13 @@ def first_collision_step_boxes(
     not_self = _others_mask(n_agents, traj.device)
     point_step = _point_steps(n_points, n_steps, substeps, traj.device)
 
-    hits = partial(_first_box_overlaps, not_self=not_self, point_step=point_step, n_steps=n_steps)
+    sparse = n_agents >= SPARSE_AGENTS
+    hits = partial(
+        _sparse_box_overlaps if sparse else _first_box_overlaps,
+        not_self=not_self,
+        point_step=point_step,
+        n_steps=n_steps,
+    )
     n_batch = lead.numel()
     flat = [
         pos.reshape(n_batch, n_agents, n_points, 2),
@@ -463,9 +561,8 @@ def first_collision_step_boxes(
         length.reshape(n_batch, n_agents),
         width.reshape(n_batch, n_agents),
     ]
-    return _per_agent_in_chunks(
-        hits, flat, lead, n_agents, n_agents * n_agents * n_points, _CHUNK_ELEMENTS, n_steps
-    )
+    per_scene = n_agents * n_points * (64 if sparse else n_agents)
+    return _per_agent_in_chunks(hits, flat, lead, n_agents, per_scene, _CHUNK_ELEMENTS, n_steps)
 
 
 def colliding_agents_boxes(
