@@ -54,5 +54,6 @@ nav:
       - Speed: speed.md
       - Reliability: reliability.md
   - Reproducing: reproducing.md
+  - On a Ray cluster: cluster.md
   - Architecture: architecture.md
   - API reference: api.md

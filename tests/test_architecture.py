@@ -21,6 +21,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cftraj.geometry",
         "cftraj.progress",
         "cftraj.sampling",
+        "cftraj.cluster",
     ),
     ("cftraj.graph", "cftraj.losses", "cftraj.metrics"),
     ("cftraj.data", "cftraj.env", "cftraj.provenance", "cftraj.results"),

@@ -13,6 +13,7 @@ from tests._imports import SRC, imports_of, statements_of
 
 #: What the generator may import besides its own submodules.
 SIM_MAY_IMPORT = {
+    "cftraj.cluster",  # torch-free: Ray tasks, imported only with --ray
     "cftraj.data.synthetic_format",
     "cftraj.errors",
     "cftraj.geometry",

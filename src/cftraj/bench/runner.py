@@ -127,6 +127,12 @@ class Benchmark:
     accelerator: str = "cpu"
     devices: int | str = 1
     log: Callable[[str], None] = print
+    #: A Ray cluster's address (or ``local``): units run there as tasks (cluster.py).
+    ray: str | None = None
+    unit_cpus: float = 1
+    unit_gpus: float = 0
+    #: The CPUs of a ``local`` Ray instance (None: all of this machine's).
+    ray_cpus: int | None = None
 
     def __post_init__(self) -> None:
         self.info = get_dataset(self.dataset)
@@ -139,6 +145,10 @@ class Benchmark:
         if not self.seeds:
             raise CftrajError("need at least one seed")
         self.variants = variants_for(self.models, self.ablations, self.pretrained)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Sent to Ray workers: their log goes nowhere (the driver logs each unit).
+        return {**self.__dict__, "log": _no_log}
 
     # -- plan -------------------------------------------------------------------------
     def units(self) -> list[tuple[Variant, str, list[str], int]]:
@@ -166,25 +176,81 @@ class Benchmark:
         check_writable(self.out / "results.json", need, f"{len(todo)} pending units")
         remove_stale_temporaries(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
+        if self.ray is not None and todo:
+            if progress is not None:
+                progress(len(plan) - len(todo))  # the units done before
+            self._run_on_ray(todo, progress)
+            progress = None  # every unit is done now; read them in plan order below
         entries: list[dict[str, Any]] = []
         for i, (v, train_split, eval_splits, seed) in enumerate(plan):
             path = self.unit_path(v, train_split, seed)
             if path.is_file():
                 entries += json.loads(path.read_text())
             else:
-                t0 = time.perf_counter()
                 self.log(
                     f"[{i + 1}/{len(plan)}] {v.label} on {self.dataset}/{train_split}, seed {seed}"
                 )
-                unit = self._run_unit(v, train_split, eval_splits, seed)
-                for e in unit:
-                    e["seconds"] = round(time.perf_counter() - t0, 1)
-                    e["unit"] = path.stem
-                write_json_atomic(path, unit)
-                entries += unit
+                entries += self.run_unit(v, train_split, eval_splits, seed)
             if progress is not None:
                 progress(1)
         return entries
+
+    def run_unit(
+        self, v: Variant, train_split: str, eval_splits: list[str], seed: int
+    ) -> list[dict[str, Any]]:
+        """Train and evaluate one unit and write its file (atomically); its entries."""
+        t0 = time.perf_counter()
+        path = self.unit_path(v, train_split, seed)
+        unit = self._run_unit(v, train_split, eval_splits, seed)
+        for e in unit:
+            e["seconds"] = round(time.perf_counter() - t0, 1)
+            e["unit"] = path.stem
+        write_json_atomic(path, unit)
+        return unit
+
+    def _run_on_ray(self, todo: list, progress: Callable[[int], None] | None) -> None:
+        """The pending units as Ray tasks: first each teacher they share (so that no
+        two tasks train the same one), then the units.  A unit that fails is reported
+        with the others going on; the benchmark then stops naming every failure."""
+        import torch
+
+        from cftraj.cluster import ray_session, run_tasks
+
+        threads = torch.get_num_threads()
+        teachers = {}
+        for v, split, _, seed in todo:
+            if v.needs_teacher:
+                teachers.setdefault((split, seed, tuple(sorted(v.teacher_overrides.items()))), v)
+        needs = {"cpus": self.unit_cpus, "gpus": self.unit_gpus}
+        failed: list[str] = []
+        with ray_session(self.ray, num_cpus=self.ray_cpus):
+            calls = [(self, v, k[0], k[1], threads) for k, v in teachers.items()]
+            lost = set()
+            for i, _, error in run_tasks(_teacher_task, calls, **needs):
+                if error is not None:
+                    key = list(teachers)[i]
+                    lost.add(key)
+                    failed.append(f"teacher of {key[0]}, seed {key[1]}: {error}")
+            units = [
+                u for u in todo
+                if (u[1], u[3], tuple(sorted(u[0].teacher_overrides.items()))) not in lost
+                or not u[0].needs_teacher
+            ]  # fmt: skip
+            calls = [(self, v, split, evals, seed, threads) for v, split, evals, seed in units]
+            for i, _, error in run_tasks(_unit_task, calls, **needs):
+                v, split, _, seed = units[i]
+                if error is not None:
+                    failed.append(f"{v.label} on {split}, seed {seed}: {error}")
+                    self.log(f"failed: {failed[-1]}")
+                else:
+                    self.log(f"done: {v.label} on {self.dataset}/{split}, seed {seed}")
+                if progress is not None:
+                    progress(1)
+        if failed:
+            raise CftrajError(
+                f"{len(failed)} unit(s) failed on Ray (the others are done; rerun to retry "
+                "these):\n  " + "\n  ".join(failed)
+            )
 
     def _teacher(self, v: Variant, split: str, seed: int) -> Path:
         from cftraj.train.run import train
@@ -290,6 +356,28 @@ class Benchmark:
         """The dataset's manifest digest and the test windows' fingerprint."""
         tests = [self.info.load(self.data_dir, s, "test") for s in self.splits]
         return data_digests(self.data_dir, tests)
+
+
+def _no_log(message: str) -> None:
+    """A Ray worker's log: the driver reports each unit instead."""
+
+
+def _teacher_task(bench: Benchmark, v: Variant, split: str, seed: int, threads: int) -> str:
+    """A Ray task: train the teacher ``v`` needs on ``split`` with ``seed``."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return str(bench._teacher(v, split, seed))
+
+
+def _unit_task(
+    bench: Benchmark, v: Variant, split: str, evals: list[str], seed: int, threads: int
+) -> int:
+    """A Ray task: one unit, its file written where every node sees it; its entry count."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return len(bench.run_unit(v, split, evals, seed))
 
 
 #: Models drawn in the trajectory panels, when they are part of the run.

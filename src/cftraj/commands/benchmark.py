@@ -80,6 +80,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--accelerator", default="cpu", help="cpu or gpu (Lightning)")
     p.add_argument("--devices", default="1")
+    p.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS|local",
+        help="run the units (train, then evaluate) as tasks on a Ray cluster (the ray "
+        "extra; --out and --data-dir on paths every node sees), or on a Ray instance "
+        "started here (local)",
+    )
+    p.add_argument("--unit-cpus", type=float, default=1.0, help="CPUs a unit asks Ray for")
+    p.add_argument("--unit-gpus", type=float, default=0.0, help="GPUs a unit asks Ray for")
     p.set_defaults(func=run)
 
 
@@ -93,6 +103,13 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or Path(f"benchmark-{args.dataset}")
     check_accelerator(args.accelerator)
+    if args.ray is not None:
+        from cftraj.cluster import ray_module
+        from cftraj.errors import CftrajError
+
+        ray_module()  # a missing extra is said before any work
+        if not args.unit_cpus > 0 or args.unit_gpus < 0:
+            raise CftrajError("--unit-cpus must be above 0 and --unit-gpus at least 0")
     check_output_folder(out, inputs=[args.data_dir])
     bench = Benchmark(
         dataset=args.dataset,
@@ -116,6 +133,9 @@ def run(args: argparse.Namespace) -> int:
         ),
         accelerator=args.accelerator,
         devices=int(args.devices) if args.devices.isdigit() else args.devices,
+        ray=args.ray,
+        unit_cpus=args.unit_cpus,
+        unit_gpus=args.unit_gpus,
     )
     t0 = time.perf_counter()
     units = bench.units()

@@ -67,6 +67,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="i/N",
         help="simulate only runs i, i+N, i+2N... (split one dataset across machines)",
     )
+    p.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS|local",
+        help="run the simulations as tasks on a Ray cluster (the ray extra; --out on a "
+        "path every node sees), or on a Ray instance started here with --workers CPUs",
+    )
     p.set_defaults(func=run)
 
 
@@ -87,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
 
     scenarios = parse_scenarios(args.scenarios)
     shard = parse_shard(args.shard)
+    if args.ray is not None:
+        from cftraj.cluster import ray_module
+
+        ray_module()  # a missing extra is said before any work
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
         raise CftrajError("--workers must be at least 1")
@@ -112,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
             workers=workers,
             shard=shard,
             progress=lambda summary: advance(1),
+            ray=args.ray,
         )
     runs = result["runs"]
     steps = sum(r["vehicle_steps"] for r in runs)
@@ -119,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     rate = f", {steps / wall:,.0f} vehicle-steps/s" if wall > 0 and steps else ""
     print(
         f"simulated {len(runs)} runs ({result['skipped']} already done) in {wall:.1f} s"
-        f" with {workers} worker(s): {sum(r['clips'] for r in runs)} clips{rate}"
+        f" with {f'Ray at {args.ray}' if args.ray else f'{workers} worker(s)'}: "
+        f"{sum(r['clips'] for r in runs)} clips{rate}"
     )
     if result["manifest"] is None:
         print(

@@ -239,6 +239,7 @@ def generate_dataset(
     workers: int = 1,
     shard: tuple[int, int] = (0, 1),
     progress: Callable[[dict[str, Any]], None] | None = None,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Generate (or resume) a dataset in ``out``.
 
@@ -250,6 +251,9 @@ def generate_dataset(
         workers: simulation processes (each runs one simulation at a time).
         shard: ``(i, N)``: only runs with ``index % N == i`` are simulated here.
         progress: called with each finished run's summary.
+        ray: a Ray cluster's address (or ``local``): each run is a Ray task of one CPU
+            writing into ``out``, which every node must see (:mod:`cftraj.cluster`);
+            ``workers`` is then the CPUs of a ``local`` instance.
 
     Returns:
         ``{"runs": [...summaries], "manifest": manifest or None, "skipped": n, ...}``;
@@ -266,7 +270,9 @@ def generate_dataset(
     (out / fmt.RUNS).mkdir(parents=True, exist_ok=True)
     summaries: list[dict[str, Any]] = []
     t0 = time.perf_counter()
-    if workers == 1 or len(todo) <= 1:
+    if ray is not None:
+        summaries = _on_ray(ray, todo, out, workers, progress)
+    elif workers == 1 or len(todo) <= 1:
         for plan in todo:
             summaries.append(generate_run(plan, out))
             if progress is not None:
@@ -313,6 +319,31 @@ def generate_dataset(
         "wall_s": wall,
         "manifest": manifest,
     }
+
+
+def _on_ray(
+    address: str,
+    todo: Sequence[RunPlan],
+    out: Path,
+    workers: int,
+    progress: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
+    """The runs as Ray tasks; the first that fails stops the others (finished ones are
+    kept, as on one machine)."""
+    from cftraj.cluster import ray_session, run_tasks
+
+    todo = sorted(todo, key=lambda p: (-p.duration * _cost(p.scenario), p.index))
+    summaries: list[dict[str, Any]] = []
+    with ray_session(address, num_cpus=workers):
+        for i, summary, error in run_tasks(generate_run, [(p, out) for p in todo]):
+            if error is not None:
+                raise CftrajError(
+                    f"run {todo[i].index} ({todo[i].scenario}) failed on Ray: {error}"
+                )
+            summaries.append(summary)
+            if progress is not None:
+                progress(summary)
+    return summaries
 
 
 @contextmanager
