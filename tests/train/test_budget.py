@@ -284,3 +284,24 @@ def test_the_monitor_picks_the_kept_checkpoint(tmp_path: Path, toy_dataset: Data
     meta = json.loads((run / "run.json").read_text())
     # The ADE's best (the third validation, step 6), not the loss's (step 4).
     assert meta["monitor"] == "val_ade" and meta["best_step"] == 6
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, math.inf, math.nan])
+def test_a_training_budget_of_no_batches_is_refused(limit: float) -> None:
+    from cftraj.train.config import TrainConfig
+
+    with pytest.raises(ValueError, match="limit_train_batches must be above 0"):
+        TrainConfig(limit_train_batches=limit)
+
+
+def test_benchmark_refuses_no_training_batches_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cftraj.cli import main
+
+    out = tmp_path / "bm"
+    argv = ["benchmark", "--dataset", "synthetic", "--data-dir", str(tmp_path), "--models",
+            "cv", "--limit-train-batches", "0", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    assert "--limit-train-batches must be above 0" in capsys.readouterr().err
+    assert not out.exists()

@@ -110,6 +110,13 @@ def run(args: argparse.Namespace) -> int:
         ray_module()  # a missing extra is said before any work
         if not args.unit_cpus > 0 or args.unit_gpus < 0:
             raise CftrajError("--unit-cpus must be above 0 and --unit-gpus at least 0")
+    if args.limit_train_batches is not None and not args.limit_train_batches > 0:
+        from cftraj.errors import CftrajError
+
+        raise CftrajError(
+            f"--limit-train-batches must be above 0, got {args.limit_train_batches:g}: "
+            "0 would train nothing"
+        )
     check_output_folder(out, inputs=[args.data_dir])
     bench = Benchmark(
         dataset=args.dataset,

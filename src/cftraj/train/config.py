@@ -115,6 +115,11 @@ class TrainConfig:
             raise ValueError(f"val_every_steps must be >= 1, got {self.val_every_steps}")
         if self.patience < 1:
             raise ValueError(f"patience must be >= 1 validation, got {self.patience}")
+        if not 0 < self.limit_train_batches < math.inf:
+            raise ValueError(
+                "limit_train_batches must be above 0 (a fraction <= 1 of the batches, or a "
+                f"number of them), got {self.limit_train_batches}: 0 would train nothing"
+            )
         if self.warmup_steps < 0 or not 0 < self.min_lr_ratio <= 1:
             raise ValueError("warmup_steps must be >= 0 and min_lr_ratio in (0, 1]")
         if self.cosine_steps is not None and self.cosine_steps < 1:
