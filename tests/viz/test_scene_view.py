@@ -155,3 +155,17 @@ def test_the_ethucy_form_and_the_picker(tmp_path: Path) -> None:
     windows = _page_data(out)["windows"]
     counts = [w["pred_pred"]["cv"] for w in windows]
     assert len(windows) == 3 and counts == sorted(counts, reverse=True) and counts[0] > 0
+
+
+@pytest.mark.parametrize(("asked", "shown"), [(0, None), (3, 3), (50, 50)])
+def test_the_page_holds_the_samples_asked_for(
+    tmp_path: Path, asked: int, shown: int | None
+) -> None:
+    # cv-sampled always samples (at least one): with 0 asked the page shows none.
+    tracks = head_on_tracks(tmp_path / "tracks.csv")
+    out = tmp_path / "v.html"
+    argv = ["view", "--model", "cv-sampled", "--input", str(tracks), "--dt", str(DT),
+            "--samples", str(asked), "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    samples = _page_data(out)["windows"][0]["models"]["cv-sampled"]["samples"]
+    assert (None if samples is None else len(samples[0])) == shown

@@ -201,7 +201,10 @@ def run(args: argparse.Namespace) -> int:
         ws, geometry, source = _dataset_windows(args, predictors)
     chosen = _chosen_windows(args, ws, next(iter(predictors.values())), geometry)
     title = "cftraj: " + ", ".join(predictors)
-    write_page(scene_page(ws, chosen, predictors, geometry, title=title, source=source), args.out)
+    page = scene_page(
+        ws, chosen, predictors, geometry, title=title, source=source, samples=args.samples
+    )
+    write_page(page, args.out)
     size = args.out.stat().st_size / 2**20
     print(f"wrote {args.out} ({len(chosen)} window(s), {size:.1f} MB): open it in a browser")
     return 0

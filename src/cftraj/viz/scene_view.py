@@ -34,8 +34,6 @@ from cftraj.sampling import update
 PICKS = ("collisions", "errors", "agents")
 #: Collision kinds, as :func:`cftraj.evaluate.first_collisions` names them.
 KINDS = ("pred_pred", "pred_gt", "gt")
-#: The most samples per agent kept in a page (the rest are dropped, said in the page).
-MAX_PAGE_SAMPLES = 20
 
 
 @dataclass(frozen=True)
@@ -134,7 +132,7 @@ def _agents(ws: WindowSet, rows: np.ndarray) -> list[dict[str, Any]]:
 
 
 def _model_view(
-    batch: Any, pred: Prediction, geometry: CollisionGeometry, samples: int
+    batch: Any, pred: Prediction, geometry: CollisionGeometry, samples: int | None
 ) -> dict[str, Any]:
     mean = pred.mean
     n_fut = mean.shape[1]
@@ -166,7 +164,7 @@ def _model_view(
     if pred.gaussian is not None:
         g = pred.gaussian.numpy()
         view["gaussian"] = _round(g[..., 2:5], 3)  # sigma_x, sigma_y (metres), rho
-    if pred.samples is not None and samples > 0:
+    if pred.samples is not None and samples != 0:
         view["samples"] = _round(pred.samples[:, :samples].numpy())
     return view
 
@@ -179,9 +177,10 @@ def window_view(
     geometry: CollisionGeometry,
     *,
     label: str = "",
-    samples: int = MAX_PAGE_SAMPLES,
+    samples: int | None = None,
 ) -> dict[str, Any]:
-    """One window of ``ws`` and every model's prediction of it, ready for JSON."""
+    """One window of ``ws`` and every model's prediction of it, ready for JSON, with
+    the first ``samples`` of each model's samples (None: all it drew; 0: none)."""
     batch = collate_windows(ws, [window])
     rows, _, _ = ws.rows_of(np.asarray([window]))
     models = {
@@ -226,12 +225,15 @@ def page_data(
 
 def draw_samples(predictors: Mapping[str, Predictor], k: int) -> None:
     """Make each predictor that can sample draw ``k`` samples per agent for the page
-    (the Gaussian models from their predicted Gaussians); 0 asks for none."""
+    (the Gaussian models from their predicted Gaussians).  0 asks for none; a model that
+    always samples (``cv-sampled``: its point prediction is one of them) then draws its
+    fewest, which the page leaves out (:func:`scene_page`'s ``samples``)."""
     if not 0 <= k <= 100:
         raise ValueError(f"samples per agent must be from 0 to 100 for a page, got {k}")
     for p in predictors.values():
-        if "samples" in p.sampling_support.options and (k > 0 or p.sampling.samples > 0):
-            update(p, samples=k)
+        support = p.sampling_support
+        if "samples" in support.options and (k > 0 or p.sampling.samples > 0):
+            update(p, samples=max(k, support.min_samples))
 
 
 def telling_windows(
@@ -256,7 +258,9 @@ def scene_page(
     *,
     title: str,
     source: str,
+    samples: int | None = None,
 ) -> dict[str, Any]:
-    """:func:`page_data` of ``windows`` of ``ws`` under every predictor."""
-    views = [window_view(ws, w, predictors, geometry) for w in windows]
+    """:func:`page_data` of ``windows`` of ``ws`` under every predictor, with the first
+    ``samples`` of each model's samples (None: all it drew; 0: none)."""
+    views = [window_view(ws, w, predictors, geometry, samples=samples) for w in windows]
     return page_data(views, ws, geometry, title=title, source=source)
