@@ -27,6 +27,7 @@ from cftraj.data.registry import CollisionGeometry
 from cftraj.data.scene import AGENT_TYPES
 from cftraj.data.windows import WindowSet
 from cftraj.evaluate import first_collisions, iter_batches
+from cftraj.metrics import ade_per_agent, fde_per_agent
 from cftraj.models.base import Prediction, Predictor
 from cftraj.sampling import update
 
@@ -137,12 +138,8 @@ def _model_view(
     mean = pred.mean
     n_fut = mean.shape[1]
     firsts = first_collisions(batch, mean, geometry)
-    err = (mean - batch.fut).norm(dim=-1).double()
-    ok = batch.fut_valid
-    n_ok = ok.sum(-1)
-    ade = torch.where(n_ok > 0, (err * ok).sum(-1) / n_ok.clamp(min=1), torch.nan)
-    last = ok.shape[1] - 1
-    fde = torch.where(ok[:, last], err[:, last], torch.nan)
+    ade, _ = ade_per_agent(mean, batch.fut, batch.fut_valid)
+    fde, _ = fde_per_agent(mean, batch.fut, batch.fut_valid)
     collisions = []
     for kind in KINDS:
         first = firsts[kind]
