@@ -160,6 +160,12 @@ def _per_agent_in_chunks(
     return torch.cat(parts, dim=0).reshape(*lead, n_agents)
 
 
+def _pair_elements(n_agents: int, n_points: int, sparse: bool) -> int:
+    """The pair tensors' elements one scene costs: every pair at every point, or about
+    64 candidates per point where the grid bounds them."""
+    return n_agents * n_points * (64 if sparse else n_agents)
+
+
 def _others_mask(n_agents: int, device: torch.device) -> Tensor:
     """``(N, N, 1)`` bool, ``False`` on the diagonal: an agent never collides with itself."""
     return ~torch.eye(n_agents, dtype=torch.bool, device=device)[:, :, None]
@@ -173,17 +179,20 @@ def _valid_points(x: Tensor, ok: Tensor) -> tuple[tuple[Tensor, Tensor, Tensor],
 
 
 def _sparse_first(
-    a: Tensor, a_ok: Tensor, b: Tensor, b_ok: Tensor, distance: float, test: Callable[..., Tensor],
-    point_step: Tensor, n_steps: int,
+    a: Tensor, a_ok: Tensor, b: Tensor | None, b_ok: Tensor | None, distance: float,
+    test: Callable[..., Tensor], point_step: Tensor, n_steps: int,
 ) -> Tensor | None:  # fmt: skip
     """``(B, N)`` first steps from the pairs of simultaneous points within ``distance``
     (:func:`cftraj.metrics.pairs.near_pairs`) that pass ``test(scene, agent, other,
     point, pa, pb)`` (each pair's scene, the two agents, the point and the two points'
-    coordinates), or ``None`` where the grid cannot be used."""
+    coordinates), or ``None`` where the grid cannot be used.  ``b`` None: the agents of
+    ``a`` against each other (their points gathered and hashed once)."""
     c, n = a.shape[:2]
     ia, pa, ga = _valid_points(a, a_ok)
-    ib, pb, gb = _valid_points(b, b_ok)
-    parts = near_pairs(pa, ga, pb, gb, distance * (1 + _CELL_SLACK) + 1e-9)
+    same = b is None or b_ok is None
+    ib, pb, gb = (ia, pa, ga) if same else _valid_points(b, b_ok)  # type: ignore[arg-type]
+    cell = distance * (1 + _CELL_SLACK) + 1e-9
+    parts = near_pairs(pa, ga, None, None, cell) if same else near_pairs(pa, ga, pb, gb, cell)
     if parts is None:
         return None
     out = torch.full((c * n,), n_steps, dtype=torch.int64, device=a.device)
@@ -227,13 +236,16 @@ def first_collision_step(
     Returns:
         ``(..., N)`` int64 step index in ``0..T-1``, or ``T`` for agents that never collide.
     """
+    given_others = others is not None
     traj, valid, others, others_valid = _check_scene(traj, valid, others, others_valid)
     if not radius >= 0:
         raise ValueError(f"radius must be >= 0 metres, got {radius!r}")
     check_positive_int("substeps", substeps)
     lead, n_agents, n_steps = traj.shape[:-3], traj.shape[-3], traj.shape[-2]
     pos, pos_ok = interpolate_steps(traj, valid, substeps)
-    part, part_ok = interpolate_steps(others, others_valid, substeps)
+    part, part_ok = (
+        interpolate_steps(others, others_valid, substeps) if given_others else (pos, pos_ok)
+    )
     n_points = pos.shape[-2]
     # The threshold goes through the same dtype rounding as the distances, so a gap of
     # exactly 2 * radius in the input dtype compares equal.
@@ -255,7 +267,8 @@ def first_collision_step(
         return dx.square() + dy.square() <= limit_sq
 
     def sparse_hits(a: Tensor, a_ok: Tensor, b: Tensor, b_ok: Tensor) -> Tensor:
-        first = _sparse_first(a, a_ok, b, b_ok, 2.0 * radius, pair_test, point_step, n_steps)
+        pairs_of = (b, b_ok) if given_others else (None, None)
+        first = _sparse_first(a, a_ok, *pairs_of, 2.0 * radius, pair_test, point_step, n_steps)
         return hits(a, a_ok, b, b_ok) if first is None else first
 
     n_batch = lead.numel()
@@ -265,13 +278,10 @@ def first_collision_step(
         part.reshape(n_batch, n_agents, n_points, 2),
         part_ok.reshape(n_batch, n_agents, n_points),
     ]
-    if n_agents >= SPARSE_AGENTS:
-        per_scene = n_agents * n_points * 64  # the candidate pairs', bounded by the grid
-        return _per_agent_in_chunks(
-            sparse_hits, flat, lead, n_agents, per_scene, _CHUNK_ELEMENTS, n_steps
-        )
+    sparse = n_agents >= SPARSE_AGENTS
+    per_scene = _pair_elements(n_agents, n_points, sparse)
     return _per_agent_in_chunks(
-        hits, flat, lead, n_agents, n_agents * n_agents * n_points, _CHUNK_ELEMENTS, n_steps
+        sparse_hits if sparse else hits, flat, lead, n_agents, per_scene, _CHUNK_ELEMENTS, n_steps
     )
 
 
@@ -460,11 +470,12 @@ def _first_box_overlaps(
 
 def _sparse_box_overlaps(
     a: Tensor, ha: Tensor, a_ok: Tensor, b: Tensor, hb: Tensor, b_ok: Tensor,
-    lg: Tensor, wd: Tensor, *, not_self: Tensor, point_step: Tensor, n_steps: int,
+    lg: Tensor, wd: Tensor, *, not_self: Tensor, point_step: Tensor, n_steps: int, same: bool,
 ) -> Tensor:  # fmt: skip
     """:func:`_first_box_overlaps` on the pairs of simultaneous points a grid finds
     within the largest pair of circumscribed circles; the same filter and exact test
-    pair by pair, so the same result."""
+    pair by pair, so the same result (``same``: ``b`` is ``a``, the agents against each
+    other's boxes)."""
     reach = torch.hypot(lg, wd) / 2
 
     def pair_test(sa: Tensor, i: Tensor, j: Tensor, k: Tensor, pa: Tensor, pb: Tensor) -> Tensor:
@@ -481,7 +492,8 @@ def _sparse_box_overlaps(
 
     largest = float(reach.max()) if reach.numel() else 0.0
     distance = 2 * largest * (1 + 1e-5) + 2 * BOX_TOLERANCE
-    first = _sparse_first(a, a_ok, b, b_ok, distance, pair_test, point_step, n_steps)
+    pairs_of = (None, None) if same else (b, b_ok)
+    first = _sparse_first(a, a_ok, *pairs_of, distance, pair_test, point_step, n_steps)
     if first is not None:
         return first
     return _first_box_overlaps(
@@ -536,19 +548,21 @@ def first_collision_step_boxes(
     heading = headings_from_motion(traj, valid, heading0)
     heading_o = headings_from_motion(others, others_valid, heading0) if given_others else heading
     pos, pos_ok = interpolate_steps(traj, valid, substeps)
-    part, part_ok = interpolate_steps(others, others_valid, substeps)
+    part, part_ok = (
+        interpolate_steps(others, others_valid, substeps) if given_others else (pos, pos_ok)
+    )
     head = interpolate_headings(heading, substeps)
-    head_o = interpolate_headings(heading_o, substeps)
+    head_o = interpolate_headings(heading_o, substeps) if given_others else head
     n_points = pos.shape[-2]
     not_self = _others_mask(n_agents, traj.device)
     point_step = _point_steps(n_points, n_steps, substeps, traj.device)
 
     sparse = n_agents >= SPARSE_AGENTS
-    hits = partial(
-        _sparse_box_overlaps if sparse else _first_box_overlaps,
-        not_self=not_self,
-        point_step=point_step,
-        n_steps=n_steps,
+    common = {"not_self": not_self, "point_step": point_step, "n_steps": n_steps}
+    hits = (
+        partial(_sparse_box_overlaps, **common, same=not given_others)
+        if sparse
+        else partial(_first_box_overlaps, **common)
     )
     n_batch = lead.numel()
     flat = [
@@ -561,7 +575,7 @@ def first_collision_step_boxes(
         length.reshape(n_batch, n_agents),
         width.reshape(n_batch, n_agents),
     ]
-    per_scene = n_agents * n_points * (64 if sparse else n_agents)
+    per_scene = _pair_elements(n_agents, n_points, sparse)
     return _per_agent_in_chunks(hits, flat, lead, n_agents, per_scene, _CHUNK_ELEMENTS, n_steps)
 
 

@@ -40,7 +40,7 @@ def _cells(xy: Tensor, side: float) -> Tensor:
 
 
 def near_pairs(
-    a: Tensor, a_group: Tensor, b: Tensor, b_group: Tensor, distance: float
+    a: Tensor, a_group: Tensor, b: Tensor | None, b_group: Tensor | None, distance: float
 ) -> Iterator[tuple[Tensor, Tensor]] | None:
     """Index pairs ``(ia, ib)`` of points ``a[ia]``, ``b[ib]`` of the same group that may be
     at most ``distance`` apart, in parts of at most :data:`PAIR_BUDGET` pairs (or one part
@@ -52,8 +52,9 @@ def near_pairs(
     Args:
         a: ``(Ma, 2)`` finite coordinates.
         a_group: ``(Ma,)`` int64 group of each point, >= 0.
-        b: ``(Mb, 2)`` finite coordinates.
-        b_group: ``(Mb,)`` int64 group of each point, >= 0.
+        b: ``(Mb, 2)`` finite coordinates, or None for ``a`` against itself (its cells
+            and their order are then found once).
+        b_group: ``(Mb,)`` int64 group of each point, >= 0 (None with ``b``).
         distance: > 0, in the coordinates' unit.
 
     Returns:
@@ -61,13 +62,17 @@ def near_pairs(
         cannot be used (a distance of 0, non-finite coordinates, or more cells than an
         int64 key holds): the caller then tests every pair.
     """
+    same = b is None
+    if b is None or b_group is None:
+        b, b_group = a, a_group
     if not distance > 0 or not math.isfinite(distance):
         return None
     if len(a) == 0 or len(b) == 0:
         return iter(())
-    if not (torch.isfinite(a).all() and torch.isfinite(b).all()):
+    if not (torch.isfinite(a).all() and (same or torch.isfinite(b).all())):
         return None
-    ca, cb = _cells(a, distance), _cells(b, distance)
+    ca = _cells(a, distance)
+    cb = ca if same else _cells(b, distance)
     lo = torch.minimum(ca.min(0).values, cb.min(0).values) - 1
     span = (torch.maximum(ca.max(0).values, cb.max(0).values) - lo + 2).tolist()
     groups = int(max(int(a_group.max()), int(b_group.max()))) + 1
@@ -78,10 +83,10 @@ def near_pairs(
     def key(group: Tensor, cell: Tensor) -> Tensor:
         return (group * span[0] + cell[:, 0]) * span[1] + cell[:, 1]
 
-    b_key, b_order = torch.sort(key(b_group, cb))
     # a's points in the order of their own keys: a neighbouring cell's key is the key
     # plus a constant, so each query is sorted too (a cache-friendly search).
     a_key, a_order = torch.sort(key(a_group, ca))
+    b_key, b_order = (a_key, a_order) if same else torch.sort(key(b_group, cb))
     starts, counts = [], []
     for dx in (-1, 0, 1):
         # Cells (x + dx, y - 1), (x + dx, y), (x + dx, y + 1) have consecutive keys: one

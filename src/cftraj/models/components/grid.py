@@ -101,7 +101,7 @@ def _sparse_metric_pairs(batch: SceneBatch, spec: GridSpec) -> GridPairs | None:
     (rows,) = present.nonzero(as_tuple=True)
     # A cell's farthest corner from the centre bounds the grid's reach.
     reach = spec.cell_size * math.hypot(spec.n_lon, spec.n_lat) / 2 * (1 + 1e-3) + 1e-6
-    parts = near_pairs(pos[rows], batch.window[rows], pos[rows], batch.window[rows], reach)
+    parts = near_pairs(pos[rows], batch.window[rows], None, None, reach)  # rows vs rows
     if parts is None:
         return None
     found: list[tuple[Tensor, Tensor, Tensor]] = []
