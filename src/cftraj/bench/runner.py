@@ -217,25 +217,26 @@ class Benchmark:
         from cftraj.cluster import ray_session, run_tasks
 
         threads = torch.get_num_threads()
-        teachers = {}
-        for v, split, _, seed in todo:
-            if v.needs_teacher:
-                teachers.setdefault((split, seed, tuple(sorted(v.teacher_overrides.items()))), v)
+        # A teacher is its run folder: the units that name the same one share it.
+        teacher_of = {
+            i: self._teacher_dir(v, split, seed)
+            for i, (v, split, _, seed) in enumerate(todo)
+            if v.needs_teacher
+        }
+        teachers: dict[Path, tuple] = {}
+        for i, run in teacher_of.items():
+            teachers.setdefault(run, todo[i])  # trained with the first unit that names it
         needs = {"cpus": self.unit_cpus, "gpus": self.unit_gpus}
         failed: list[str] = []
         with ray_session(self.ray, num_cpus=self.ray_cpus):
-            calls = [(self, v, k[0], k[1], threads) for k, v in teachers.items()]
+            runs = list(teachers)
+            calls = [(self, v, split, seed, threads) for v, split, _, seed in teachers.values()]
             lost = set()
             for i, _, error in run_tasks(_teacher_task, calls, **needs):
                 if error is not None:
-                    key = list(teachers)[i]
-                    lost.add(key)
-                    failed.append(f"teacher of {key[0]}, seed {key[1]}: {error}")
-            units = [
-                u for u in todo
-                if (u[1], u[3], tuple(sorted(u[0].teacher_overrides.items()))) not in lost
-                or not u[0].needs_teacher
-            ]  # fmt: skip
+                    lost.add(runs[i])
+                    failed.append(f"teacher {runs[i]}: {error}")
+            units = [u for i, u in enumerate(todo) if teacher_of.get(i) not in lost]
             calls = [(self, v, split, evals, seed, threads) for v, split, evals, seed in units]
             for i, _, error in run_tasks(_unit_task, calls, **needs):
                 v, split, _, seed = units[i]
@@ -252,11 +253,15 @@ class Benchmark:
                 "these):\n  " + "\n  ".join(failed)
             )
 
+    def _teacher_dir(self, v: Variant, split: str, seed: int) -> Path:
+        """The run folder of the teacher ``v`` trains against on ``split`` with ``seed``."""
+        suffix = "-".join(f"{k}{val}" for k, val in sorted(v.teacher_overrides.items()))
+        return self.run_dir("teacher" + (f"-{suffix}" if suffix else ""), split, seed)
+
     def _teacher(self, v: Variant, split: str, seed: int) -> Path:
         from cftraj.train.run import train
 
-        suffix = "-".join(f"{k}{val}" for k, val in sorted(v.teacher_overrides.items()))
-        run = self.run_dir("teacher" + (f"-{suffix}" if suffix else ""), split, seed)
+        run = self._teacher_dir(v, split, seed)
         return train(
             "teacher",
             self.dataset,
