@@ -169,3 +169,14 @@ def test_the_page_holds_the_samples_asked_for(
     assert main(argv) == 0
     samples = _page_data(out)["windows"][0]["models"]["cv-sampled"]["samples"]
     assert (None if samples is None else len(samples[0])) == shown
+
+
+def test_an_untrained_model_reads_the_window_predict_reads(tmp_path: Path) -> None:
+    # --history and --horizon as in cftraj predict: 2 s and 3 s at 0.5 s.
+    tracks = head_on_tracks(tmp_path / "tracks.csv")
+    out = tmp_path / "v.html"
+    argv = ["view", "--model", "cv", "--input", str(tracks), "--dt", str(DT), "--history",
+            "2", "--horizon", "3", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    data = _page_data(out)
+    assert (data["n_hist"], data["n_fut"]) == (5, 6)

@@ -43,6 +43,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "consecutive frame ids; a frame id off that grid is an error)",
     )
     p.add_argument("--out", required=True, type=Path, help="predictions .csv or .parquet")
+    add_window_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_window_arguments(p: argparse.ArgumentParser) -> None:
+    """``--history`` and ``--horizon``: the window of an untrained model on a tracks file."""
     p.add_argument(
         "--history",
         type=float,
@@ -57,7 +63,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="seconds an untrained model predicts (default 5, in whole steps of --dt); a "
         "trained one predicts its own",
     )
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             )
         spec = predictor.context.window
     else:
-        spec = _untrained_window(args)
+        spec = untrained_window(args)
     # A scene too large for the model is refused before the file is parsed whole.
     n_agents = last_frame_agents(args.input)
     if n_agents is not None:
@@ -107,9 +112,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _untrained_window(args: argparse.Namespace) -> Any:
+def untrained_window(args: argparse.Namespace) -> Any:
     """The window of an untrained model (constant velocity): ``--history`` and
-    ``--horizon`` seconds at the input's ``--dt``."""
+    ``--horizon`` seconds at the input's ``--dt`` (``predict`` and ``view``)."""
     from cftraj.data.windows import WindowSpec
     from cftraj.errors import CftrajError
 

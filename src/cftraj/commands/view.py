@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from cftraj.commands.predict import add_window_arguments
 from cftraj.errors import CftrajError
 
 
@@ -41,6 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--input", type=Path, default=None, help="your own tracks .csv/.parquet")
     p.add_argument("--dt", type=float, default=None, help="seconds between frames of --input")
     p.add_argument("--frame-step", type=int, default=None, help="frame ids per step of --input")
+    add_window_arguments(p)
     p.add_argument("--window", type=int, default=None, help="show this window (its index)")
     p.add_argument("--clip", default=None, help="show the windows of this clip or scene")
     p.add_argument(
@@ -56,13 +58,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _compared(args: argparse.Namespace) -> list[str]:
+    """The names and run folders of ``--compare`` (none without it)."""
+    return [e.strip() for e in (args.compare or "").split(",") if e.strip()]
+
+
 def _predictors(args: argparse.Namespace) -> dict[str, Any]:
     from cftraj.models import get_predictor
 
     if args.compare is not None:
         if args.model is not None or args.checkpoint is not None:
             raise CftrajError("give --compare M1,M2 or --model/--checkpoint, not both")
-        entries = [e.strip() for e in args.compare.split(",") if e.strip()]
+        entries: list[str | None] = list(_compared(args))
         if not entries:
             raise CftrajError("--compare: no model named")
     elif args.model is None and args.checkpoint is None:
@@ -109,9 +116,10 @@ def _dataset_windows(args: argparse.Namespace, predictors: dict[str, Any]) -> tu
 
 
 def _own_windows(args: argparse.Namespace, predictors: dict[str, Any]) -> tuple[Any, Any, str]:
+    from cftraj.commands.predict import untrained_window
     from cftraj.data.registry import CollisionGeometry
     from cftraj.data.table import check_dt, load_tracks
-    from cftraj.data.windows import WindowSpec, last_frame_windows, make_windows
+    from cftraj.data.windows import last_frame_windows, make_windows
     from cftraj.metrics.collisions import PEDESTRIAN_RADIUS
 
     if args.dt is None:
@@ -123,11 +131,12 @@ def _own_windows(args: argparse.Namespace, predictors: dict[str, Any]) -> tuple[
     if len(specs) > 1:
         raise CftrajError("--compare: the models read different windows; compare models "
                           "trained at the same time step, history and horizon")  # fmt: skip
-    # An untrained model (constant velocity) reads 3 s and predicts 5 s, in whole steps.
-    untrained = WindowSpec(
-        args.dt, int(3.0 / args.dt + 1e-9) + 1, max(int(5.0 / args.dt + 1e-9), 1)
-    )
-    spec = specs.pop() if specs else untrained
+    if specs and (args.history is not None or args.horizon is not None):
+        raise CftrajError(
+            "--history and --horizon are for the untrained models (cv, cv-sampled) alone; "
+            "a trained model reads its own window"
+        )
+    spec = specs.pop() if specs else untrained_window(args)
     ws = make_windows(scene, spec)
     where = f"{args.input} ({spec.n_hist} observed, {spec.n_fut} future points at {spec.dt:g} s)"
     if ws.num_windows == 0:
@@ -188,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         raise CftrajError("--dataset needs --data-dir")
     if args.out.suffix.lower() not in (".html", ".htm"):
         raise CftrajError(f"--out {args.out}: the page is HTML; name it .html")
-    compared = [Path(e) for e in (args.compare or "").split(",") if e and Path(e).is_dir()]
+    compared = [Path(e) for e in _compared(args) if Path(e).is_dir()]
     inputs = [args.input or args.data_dir, *model_inputs(args), *compared]
     check_output_file(args.out, inputs=inputs)
     if not 0 <= args.samples <= 100:
