@@ -104,8 +104,15 @@ def batch_collisions(
     return {k: first < n_fut for k, first in first_collisions(batch, pred, geometry).items()}
 
 
+#: The collision kinds :func:`first_collisions` reports.
+COLLISION_KINDS: tuple[str, ...] = ("pred_pred", "pred_gt", "gt")
+
+
 def first_collisions(
-    batch: SceneBatch, pred: Tensor, geometry: CollisionGeometry
+    batch: SceneBatch,
+    pred: Tensor,
+    geometry: CollisionGeometry,
+    kinds: Sequence[str] = COLLISION_KINDS,
 ) -> dict[str, Tensor]:
     """Per-row first collision step of one batch, each kind ``(N,)`` int64 (``F`` where
     a row never collides; ``first < k`` is a collision within the first ``k`` steps).
@@ -113,8 +120,12 @@ def first_collisions(
     ``pred_pred``: a row's prediction against the other rows' predictions;
     ``pred_gt``: against the other rows' ground-truth futures (where those are valid);
     ``gt``: the ground-truth futures among themselves, the reference rate.
-    Predictions exist for every row over the whole horizon.
+    Predictions exist for every row over the whole horizon.  ``kinds`` picks which are
+    computed (all by default).
     """
+    unknown = set(kinds) - set(COLLISION_KINDS)
+    if unknown:
+        raise ValueError(f"unknown collision kinds {sorted(unknown)}; known: {COLLISION_KINDS}")
     slot = batch.slot()
     mask = batch.agent_mask()  # (B, A)
     n_fut = pred.shape[1]
@@ -127,20 +138,19 @@ def first_collisions(
         "pred_gt": (p, p_ok, g, g_ok),
         "gt": (g, g_ok, g, g_ok),
     }
-    out: dict[str, Tensor] = {}
-    if geometry.kind == "circle":
-        for kind, (a, a_ok, b, b_ok) in pairs.items():
-            first = first_collision_step(a, a_ok, geometry.radius, others=b, others_valid=b_ok)
-            out[kind] = first[batch.window, slot]
-    else:
+    if geometry.kind == "box":
         length, width = pad(batch.extent[:, 0]), pad(batch.extent[:, 1])
-        h0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
-        heading0 = pad(h0)
-        for kind, (a, a_ok, b, b_ok) in pairs.items():
-            first = first_collision_step_boxes(
-                a, a_ok, length, width, heading0=heading0, others=b, others_valid=b_ok
-            )
-            out[kind] = first[batch.window, slot]
+        heading0 = pad(headings_from_motion(batch.hist, batch.hist_valid)[:, -1])
+    out: dict[str, Tensor] = {}
+    for kind in kinds:
+        a, a_ok, b, b_ok = pairs[kind]
+        # Agents against each other: no partners given, so they are prepared once.
+        others = {} if b is a else {"others": b, "others_valid": b_ok}
+        if geometry.kind == "circle":
+            first = first_collision_step(a, a_ok, geometry.radius, **others)
+        else:
+            first = first_collision_step_boxes(a, a_ok, length, width, heading0=heading0, **others)
+        out[kind] = first[batch.window, slot]
     return out
 
 

@@ -26,15 +26,13 @@ from cftraj.data.batch import collate_windows
 from cftraj.data.registry import CollisionGeometry
 from cftraj.data.scene import AGENT_TYPES
 from cftraj.data.windows import WindowSet
-from cftraj.evaluate import first_collisions, iter_batches
+from cftraj.evaluate import COLLISION_KINDS, first_collisions, iter_batches
 from cftraj.metrics import ade_per_agent, fde_per_agent
 from cftraj.models.base import Prediction, Predictor
 from cftraj.sampling import update
 
 #: How the windows of a split are ordered for the picker.
 PICKS = ("collisions", "errors", "agents")
-#: Collision kinds, as :func:`cftraj.evaluate.first_collisions` names them.
-KINDS = ("pred_pred", "pred_gt", "gt")
 
 
 @dataclass(frozen=True)
@@ -72,7 +70,8 @@ def score_windows(
     scores: list[WindowScore] = []
     for batch in iter_batches(ws, batch_size):
         pred = predictor.predict(batch).mean
-        hits = first_collisions(batch, pred, geometry)["pred_pred"] < pred.shape[1]
+        first = first_collisions(batch, pred, geometry, kinds=("pred_pred",))["pred_pred"]
+        hits = first < pred.shape[1]
         err = (pred - batch.fut).norm(dim=-1)
         ok = batch.fut_valid & batch.focal[:, None]
         n_w = batch.num_windows
@@ -141,7 +140,7 @@ def _model_view(
     ade, _ = ade_per_agent(mean, batch.fut, batch.fut_valid)
     fde, _ = fde_per_agent(mean, batch.fut, batch.fut_valid)
     collisions = []
-    for kind in KINDS:
+    for kind in COLLISION_KINDS:
         first = firsts[kind]
         where = batch.fut if kind == "gt" else mean
         for i in torch.nonzero(first < n_fut).flatten().tolist():
