@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cftraj.commands.docs_pages import pages
+from cftraj.commands.docs_pages import stale_pages
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,19 +25,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare, write nothing")
     args = ap.parse_args()
-    stale = []
-    for path, text in pages(ROOT).items():
-        if path.is_file() and path.read_text() == text:
-            continue
+    stale = stale_pages(ROOT)
+    for path, text in stale.items():
         if args.check:
-            stale.append(path)
+            print(f"{path.relative_to(ROOT)}: differs from a fresh rendering; run "
+                  "python benchmarks/release/render_docs.py", file=sys.stderr)  # fmt: skip
         else:
             path.write_text(text)
             print(f"wrote {path.relative_to(ROOT)}")
-    for path in stale:
-        print(f"{path.relative_to(ROOT)}: differs from a fresh rendering; run "
-              "python benchmarks/release/render_docs.py", file=sys.stderr)  # fmt: skip
-    return 1 if stale else 0
+    return 1 if args.check and stale else 0
 
 
 if __name__ == "__main__":

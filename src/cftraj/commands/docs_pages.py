@@ -40,6 +40,7 @@ def pages(root: Path) -> dict[Path, str]:
     return out
 
 
-def stale_pages(root: Path) -> list[Path]:
-    """The generated pages whose committed text differs from a fresh rendering."""
-    return [p for p, text in pages(root).items() if not p.is_file() or p.read_text() != text]
+def stale_pages(root: Path) -> dict[Path, str]:
+    """The generated pages whose committed text differs from a fresh rendering, with
+    that rendering."""
+    return {p: text for p, text in pages(root).items() if not p.is_file() or p.read_text() != text}
