@@ -21,6 +21,8 @@ from cftraj.results import Entry, aggregate, with_averages
 
 if TYPE_CHECKING:
     from cftraj.bench.runner import Benchmark
+    from cftraj.data.windows import WindowSet
+    from cftraj.models.base import Predictor
 
 
 def _cell(stat: tuple[float, float, int] | None, digits: int) -> str:
@@ -365,13 +367,9 @@ def write_report(bench: Benchmark, entries: list[Entry], command: str, elapsed_s
     runs = {label: read_curves(run) for label, run in bench.trained_runs().items()}
     if runs:
         plot_learning_curves(runs, figs / "curves.png")
-    plot_trajectory_panels(
-        bench.panel_scenes(),
-        bench.panel_predictors(),
-        bench.info.collision,
-        figs / "trajectories.png",
-    )
-    views = write_views(bench, bench.out / "views")
+    scenes, predictors = bench.panel_scenes(), bench.panel_predictors()
+    plot_trajectory_panels(scenes, predictors, bench.info.collision, figs / "trajectories.png")
+    views = write_views(bench, scenes, predictors, bench.out / "views")  # after the panels
 
     lines = [
         f"# cftraj benchmark: {bench.dataset}",
@@ -422,18 +420,22 @@ def write_report(bench: Benchmark, entries: list[Entry], command: str, elapsed_s
 VIEW_WINDOWS = 3
 
 
-def write_views(bench: Benchmark, folder: Path) -> dict[str, Path]:
+def write_views(
+    bench: Benchmark,
+    scenes: dict[str, WindowSet],
+    predictors: dict[str, Predictor],
+    folder: Path,
+) -> dict[str, Path]:
     """One scene viewer page per split drawn in the panels (``folder/SPLIT.html``): its
     test windows with the most predicted collisions under the first panel model, every
-    panel model overlaid with 10 samples each."""
+    panel model overlaid with 10 samples each (set on ``predictors`` here)."""
     from cftraj.viz.scene_view import draw_samples, scene_page, telling_windows
     from cftraj.viz.view_page import write_page
 
-    predictors = bench.panel_predictors()
     draw_samples(predictors, 10)
     first = next(iter(predictors.values()))
     out = {}
-    for split, ws in bench.panel_scenes().items():
+    for split, ws in scenes.items():
         if ws.num_windows == 0:
             continue
         windows = telling_windows(first, ws, bench.info.collision, count=VIEW_WINDOWS)
