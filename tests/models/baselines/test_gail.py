@@ -85,6 +85,7 @@ def test_short_training_moves_both_losses_the_expected_way() -> None:
         "ppo_lr": 1e-2,
         "disc_lr": 3e-3,
         "disc_updates": 10,
+        "steer_log_std_init": -1.0,  # as wide as the acceleration's, to see both narrow
     }
     model = build_model("gail-gru", config, CONTEXT)
     session = GAILSession(model, ws, seed=0)
@@ -146,3 +147,10 @@ def test_too_many_driven_vehicles_per_scene_is_refused_by_name() -> None:
     model = build_model("ps-gail", {**SMALL, "agents_per_scene": 5}, CONTEXT)
     with pytest.raises(CftrajError, match="agents_per_scene"):
         GAILSession(model, lane_windows(4), seed=0)
+
+
+def test_steering_starts_narrower_than_acceleration() -> None:
+    model = build_model("gail-gru", {**SMALL, "log_std_init": -1.0}, CONTEXT)
+    assert model.policy.log_std.tolist() == [-1.0, -4.5]
+    model = build_model("ps-gail", {**SMALL, "steer_log_std_init": -2.0}, CONTEXT)
+    assert model.policy.log_std.tolist() == [-1.0, -2.0]

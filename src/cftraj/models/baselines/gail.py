@@ -64,7 +64,13 @@ class GAILConfig:
             off the recorded traffic that count as leaving the road.
         gru_dim: the policy's (and the value function's) GRU state width.
         hidden_dim: width of the MLP layer after each GRU.
-        log_std_init: initial log standard deviation of the Gaussian actions.
+        log_std_init: initial log standard deviation of the Gaussian acceleration
+            (of the action scaled to [-1, 1]).
+        steer_log_std_init: the same for the steering angle.  The recorded drivers'
+            steering is narrow (half of it within 0.003 rad on the synthetic benchmark,
+            where a quarter of their accelerations exceed 1 m/s²): a steering spread
+            as wide as the acceleration's sends the policy's training episodes off the
+            road (docs/gail.md).
         n_scenes: scenes simulated at once while training.
         agents_per_scene: controlled agents per training scene (1 for GAIL-GRU).
         n_steps: environment steps per controlled agent in each PPO rollout.
@@ -89,6 +95,7 @@ class GAILConfig:
     gru_dim: int = 64
     hidden_dim: int = 64
     log_std_init: float = -1.0
+    steer_log_std_init: float = -4.5
     n_scenes: int = 16
     agents_per_scene: int = 1
     n_steps: int = 64
@@ -161,6 +168,8 @@ class GAILPredictor(LearnedPredictor):
         frozenset({"samples", "seed"}), "it rolls out sampled actions of its policy", min_samples=1
     )
     monitor = "ade"
+    extra = "rl"
+    extra_modules = ("imitation", "sb3_contrib")
     #: Whether the policy drives all of a window's agents together (PS-GAIL).
     shared: ClassVar[bool] = False
 
@@ -193,6 +202,8 @@ class GAILPredictor(LearnedPredictor):
                 normalize_input_layer=RunningNorm,
                 hid_sizes=(config.disc_hidden, config.disc_hidden),
             )
+            # sb3 starts every action's log std at one value; steering gets its own.
+            self.policy.log_std.data[1] = config.steer_log_std_init
 
     def policy_kwargs(self) -> dict[str, Any]:
         """The policy's construction arguments (RecurrentPPO's ``policy_kwargs``)."""
