@@ -7,6 +7,7 @@ Adding a kind means one :class:`PlotKind` entry in :data:`KINDS` (its arguments 
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +164,27 @@ def _curves_arguments(p: argparse.ArgumentParser) -> None:
         "--labels", default=None, help="comma-separated legend labels (default: folder names)"
     )
     p.add_argument("--metric", default="val_ade", help="validation metric drawn (default val_ade)")
+    p.add_argument(
+        "--reference",
+        action="append",
+        default=[],
+        metavar="LABEL=VALUE",
+        help="a dashed horizontal line on the metric's panels, e.g. 'cv=3.89'; repeatable",
+    )
+
+
+def _references(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        label, sep, value = item.rpartition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not sep or not label or not math.isfinite(number):
+            raise CftrajError(f"--reference {item!r}: give LABEL=VALUE, VALUE a finite number")
+        out[label] = number
+    return out
 
 
 def _run_curves(args: argparse.Namespace) -> int:
@@ -170,6 +192,7 @@ def _run_curves(args: argparse.Namespace) -> int:
     from cftraj.viz.curves import plot_learning_curves
 
     check_output_file(args.out, inputs=args.runs)
+    reference = _references(args.reference)
     labels = args.labels.split(",") if args.labels else [r.name for r in args.runs]
     if len(labels) != len(args.runs):
         raise CftrajError(f"--labels gives {len(labels)} labels for {len(args.runs)} runs")
@@ -177,7 +200,7 @@ def _run_curves(args: argparse.Namespace) -> int:
     if not any(args.metric in c.val for c in runs.values()):
         known = sorted({k for c in runs.values() for k in c.val})
         raise CftrajError(f"no run logged {args.metric!r}; logged: {', '.join(known)}")
-    plot_learning_curves(runs, args.out, metric=args.metric)
+    plot_learning_curves(runs, args.out, metric=args.metric, reference=reference)
     print(f"wrote {args.out}")
     return 0
 
@@ -186,7 +209,9 @@ KINDS: dict[str, PlotKind] = {
     "curves": PlotKind(
         help="learning curves of several training runs on one figure",
         description="Validation metric against optimiser steps (log scale) and training "
-        "seconds, and each run's training loss, for every run folder given.",
+        "seconds, and each run's training loss, for every run folder given; for GAIL runs, "
+        "a second row of their discriminator's accuracy and how their training episodes "
+        "ended, per round.",
         add_arguments=_curves_arguments,
         run=_run_curves,
     ),

@@ -3,7 +3,8 @@
 Lightning's CSV logger writes ``logs/version_N/metrics.csv`` under a run folder, one
 version per attempt (a resumed run adds one).  Training rows carry ``step``,
 ``train_loss_step``, ``lr`` and ``time_s``; validation rows the ``val_*`` metrics and
-``val_time_s`` (seconds of training so far).
+``val_time_s`` (seconds of training so far).  The GAIL trainer logs one row per round in
+the same form (``disc_acc``, ``collision_rate``, ``offroad_rate``... and ``val_ade``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ class Curves:
     ``step`` column plus one), and the seconds of training by then.
 
     Attributes:
-        train: metric name → points (``train_loss_step``, ``lr``...).
+        train: metric name → points (``train_loss_step``, ``lr``, a GAIL round's
+            ``disc_acc``...).
         val: metric name → points (``val_loss``, ``val_ade``...).
     """
 
@@ -80,7 +82,7 @@ def read_curves(run: str | Path) -> Curves:
                 done = int(step) + 1
                 if key.startswith("val_"):
                     val.setdefault(key, {})[done] = (t_val or math.nan, value)
-                elif key.startswith("train_") or key == "lr":
+                else:  # train_loss_step, lr; the GAIL rounds' disc_acc, offroad_rate...
                     train.setdefault(key, {})[done] = (t_train or math.nan, value)
 
     def points(table: dict[str, dict[int, tuple[float, float]]]) -> dict:
