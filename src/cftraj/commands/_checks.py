@@ -62,3 +62,25 @@ def check_accelerator(name: str) -> str:
     if device is not None:
         check_device(device, f"--accelerator {name}:")
     return name
+
+
+def packaged_models_here(names: list[str]) -> list[str]:
+    """``names`` (packaged models) less those whose optional install is missing here,
+    which a note on stderr names with the command that adds it (the demo and
+    ``benchmark --pretrained all`` evaluate what they can rather than fail)."""
+    import sys
+
+    from cftraj.models import missing_extra
+
+    missing: dict[str, list[str]] = {}
+    for name in names:
+        extra = missing_extra(name)
+        if extra is not None:
+            missing.setdefault(extra, []).append(name)
+    for extra, skipped in missing.items():
+        print(
+            f"cftraj: note: the packaged {', '.join(skipped)} need the {extra} extra, which "
+            f"is not installed; skipped (pip install 'cftraj[{extra}]' adds them)",
+            file=sys.stderr,
+        )
+    return [n for n in names if not any(n in s for s in missing.values())]

@@ -201,7 +201,9 @@ def _pretrained(text: str) -> list[str]:
 
     packaged = available_pretrained()
     if text.strip() == "all":
-        return packaged
+        from cftraj.commands._checks import packaged_models_here
+
+        return packaged_models_here(packaged)
     wanted = [t.strip() for t in text.split(",") if t.strip()]
     unknown = [t for t in wanted if t not in packaged]
     if unknown:

@@ -71,6 +71,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cftraj.bench.report import summary_lines, write_report
     from cftraj.bench.runner import ABLATIONS, Benchmark, Budget
+    from cftraj.commands._checks import packaged_models_here
     from cftraj.commands.simulate import BYTES_PER_CLIP
     from cftraj.io import check_output_folder
     from cftraj.models import available_models
@@ -99,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
             "their numbers in this report may include futures they were trained on",
             file=sys.stderr,
         )
+    packaged = [] if args.fast else [m for m in available_pretrained() if m != "teacher"]
+    packaged = packaged_models_here(packaged)
     known = set(available_models()) | {"cv"}
     models = [m for m in size.models if m in known]
     ablations = [v for v in ABLATIONS if v.label == "cf-lstm matching=none"]
@@ -109,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         models=models,
         seeds=[args.seed],
         ablations=ablations if "cf-lstm" in models else (),
-        pretrained=[] if args.fast else [m for m in available_pretrained() if m != "teacher"],
+        pretrained=packaged,
         budget=Budget(
             max_epochs=size.max_epochs,
             teacher_epochs=size.teacher_epochs,

@@ -10,6 +10,7 @@ from cftraj.models.registry import (
     is_trainable,
     load_model,
     load_predictor,
+    missing_extra,
     model_class,
 )
 
@@ -24,6 +25,7 @@ __all__ = [
     "is_trainable",
     "load_model",
     "load_predictor",
+    "missing_extra",
     "model_class",
     "register_model",
 ]

@@ -123,6 +123,10 @@ class LearnedModel(nn.Module):
     #: predictors) whose validation value picks the best checkpoint and stops training
     #: early (logged as ``val_<key>``).
     monitor: ClassVar[str] = "loss"
+    #: The optional install this model needs (``pip install 'cftraj[EXTRA]'``) and the
+    #: modules it provides, or None where the base install is enough.
+    extra: ClassVar[str | None] = None
+    extra_modules: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: Any, context: ModelContext) -> None:
         super().__init__()

@@ -9,6 +9,7 @@ model means one module and one import line below.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import math
 from collections.abc import Mapping
@@ -54,6 +55,7 @@ __all__ = [
     "is_trainable",
     "load_model",
     "load_predictor",
+    "missing_extra",
     "model_class",
 ]
 
@@ -81,6 +83,17 @@ def model_class(name: str) -> type[LearnedModel]:
             f"unknown trainable model {name!r}; available: {', '.join(available_models())}"
         )
     return REGISTRY[name]
+
+
+def missing_extra(name: str) -> str | None:
+    """The optional install (``rl``...) that trainable model ``name`` needs and this
+    environment lacks, or None when it can be built here."""
+    if not is_trainable(name):
+        return None
+    cls = REGISTRY[name]
+    if cls.extra and any(importlib.util.find_spec(m) is None for m in cls.extra_modules):
+        return cls.extra
+    return None
 
 
 def build_model(
