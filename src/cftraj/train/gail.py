@@ -46,7 +46,7 @@ from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.folder import write_config
 from cftraj.train.job import TrainJob
 
-__all__ = ["GAILSession", "GAILTrainer", "train_gail", "validation_ade"]
+__all__ = ["GAILSession", "GAILTrainer", "train_gail", "validation_ade", "validation_windows"]
 
 
 def validation_ade(model: GAILPredictor, ws: WindowSet, windows: np.ndarray) -> float:
@@ -61,6 +61,12 @@ def validation_ade(model: GAILPredictor, ws: WindowSet, windows: np.ndarray) -> 
         total += float(err[mask].sum())
         count += int(mask.sum())
     return total / max(count, 1)
+
+
+def validation_windows(val_ws: WindowSet, n: int, seed: int) -> np.ndarray:
+    """The ``n`` validation windows (sorted indices) a run of seed ``seed`` scores."""
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(val_ws.num_windows, min(n, val_ws.num_windows), replace=False))
 
 
 class GAILSession:
@@ -297,9 +303,7 @@ def train_gail(job: TrainJob) -> Path:
     assert isinstance(model, GAILPredictor)
     write_config(out, job.run_cfg)
     session = GAILSession(model, train_ws, tc.seed, out / "logs" / "imitation")
-    rng = np.random.default_rng(tc.seed)
-    n_val = min(model.config.val_windows, val_ws.num_windows)
-    val_windows = np.sort(rng.choice(val_ws.num_windows, n_val, replace=False))
+    val_windows = validation_windows(val_ws, model.config.val_windows, tc.seed)
     ckpt = out / "checkpoints" / "last.pt"
     best = _resume(session, ckpt, job.model)
     _rounds(job, session, best, val_ws, val_windows, ckpt)
