@@ -1,0 +1,83 @@
+"""Models on the test parts of synthetic datasets they never saw, as ratios to constant
+velocity's, kept in a cache (``benchmarks/studies/unseen_seeds.py``,
+``benchmarks/studies/gail_plateau.py``).
+
+An evaluation is keyed by the data's manifest, the model's name and a digest of its
+weights, so a cache file can be shared by studies and grown call by call.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from cftraj.data.registry import get_dataset
+from cftraj.evaluate import evaluate_splits
+from cftraj.io import write_json_atomic
+from cftraj.results import with_averages
+
+__all__ = ["SPLITS", "EvaluationCache", "mean_std", "ratio_cells"]
+
+#: The synthetic benchmark's scenarios, in the order tables show them.
+SPLITS = ("highway", "local", "intersection", "aggressive")
+
+
+def mean_std(values: list[float], digits: int = 3) -> str:
+    """``mean ± std`` (sample std; 0 for one value)."""
+    t = np.asarray(values, dtype=np.float64)
+    std = float(t.std(ddof=1)) if len(t) > 1 else 0.0
+    return f"{float(t.mean()):.{digits}f} ± {std:.{digits}f}"
+
+
+def _digest(predictor: object) -> str:
+    digest = hashlib.sha256()
+    if isinstance(predictor, torch.nn.Module):
+        for name, tensor in predictor.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+class EvaluationCache:
+    """Test-part evaluations on synthetic datasets, kept in ``path`` (None: in memory)."""
+
+    def __init__(self, path: Path | None = None) -> None:
+        self.path = path
+        self.entries: dict[str, Any] = (
+            json.loads(path.read_text()) if path is not None and path.is_file() else {}
+        )
+
+    def metrics(self, predictor: Any, data_dir: Path) -> dict[str, Any]:
+        """``rmse5`` (average of the scenarios), each scenario's ``ade`` and, for a
+        model that samples, its ``min_ade`` over its samples."""
+        manifest = hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest()
+        key = f"{manifest}|{getattr(predictor, 'name', '')}|{_digest(predictor)}"
+        if key not in self.entries:
+            info = get_dataset("synthetic")
+            entries = with_averages(evaluate_splits(predictor, info, data_dir, list(SPLITS)))
+            by = {e["split"]: e["metrics"] for e in entries}
+            got: dict[str, Any] = {
+                "rmse5": by["average"]["rmse"]["5.0"],
+                "ade": {s: by[s]["ade"] for s in SPLITS},
+            }
+            if all("min_ade" in by[s] for s in SPLITS):
+                got["min_ade"] = {s: by[s]["min_ade"] for s in SPLITS}
+            self.entries[key] = got
+            if self.path is not None:
+                write_json_atomic(self.path, self.entries)
+        return self.entries[key]
+
+
+def ratio_cells(got: list[dict], cv: list[dict], ade: str = "ade") -> tuple[str, ...]:
+    """Over datasets (the lists' items, matched): RMSE at 5 s over constant velocity's,
+    each scenario's ``ade`` (or ``min_ade``) over CV's ADE, and the worst scenario's,
+    each as mean ± std."""
+    rmse = [g["rmse5"] / c["rmse5"] for g, c in zip(got, cv, strict=True)]
+    by = {s: [g[ade][s] / c["ade"][s] for g, c in zip(got, cv, strict=True)] for s in SPLITS}
+    worst = [max(by[s][i] for s in SPLITS) for i in range(len(got))]
+    return (mean_std(rmse), *(mean_std(by[s]) for s in SPLITS), mean_std(worst))

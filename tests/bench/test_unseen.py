@@ -1,0 +1,63 @@
+"""Ratios to constant velocity over unseen seeds, and the evaluation cache behind them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import cftraj.bench.unseen as unseen
+from cftraj.bench.unseen import SPLITS, EvaluationCache, mean_std, ratio_cells
+
+
+def _m(rmse5: float, ade: float, min_ade: float | None = None) -> dict:
+    got = {"rmse5": rmse5, "ade": {s: ade * (i + 1) for i, s in enumerate(SPLITS)}}
+    if min_ade is not None:
+        got["min_ade"] = {s: min_ade for s in SPLITS}
+    return got
+
+
+def test_ratios_are_taken_per_dataset_then_averaged() -> None:
+    cv = [_m(10.0, 1.0), _m(20.0, 2.0)]
+    got = [_m(5.0, 0.5, 0.25), _m(15.0, 2.0, 1.0)]
+    cells = ratio_cells(got, cv)
+    assert cells[0] == mean_std([0.5, 0.75]) == "0.625 ± 0.177"
+    assert cells[1:5] == (mean_std([0.5, 1.0]),) * 4  # every scenario scales alike here
+    assert cells[5] == mean_std([0.5, 1.0])
+    best = ratio_cells(got, cv, "min_ade")
+    # minADE over CV's ADE of each scenario: the highway's CV ADE is 1 and 2.
+    assert best[1] == mean_std([0.25, 0.5])
+    assert best[5] == best[1]  # the worst scenario is the one with CV's smallest ADE
+    assert mean_std([3.0]) == "3.000 ± 0.000"
+    assert np.isclose(float(mean_std([1.0, 2.0, 3.0]).split(" ± ")[1]), 1.0)
+
+
+def test_the_cache_keys_on_data_and_weights(tmp_path: Path, monkeypatch) -> None:
+    calls = []
+
+    def fake(predictor, info, data_dir, splits):  # noqa: ANN001
+        calls.append(predictor.name)
+        metrics = {"ade": 1.0, "rmse": {"5.0": 2.0}}
+        return [
+            {"model": "lin", "dataset": "synthetic", "split": s, "n_trajectories": 3,
+             "metrics": metrics}
+            for s in splits
+        ]  # fmt: skip
+
+    monkeypatch.setattr(unseen, "evaluate_splits", fake)
+    data = tmp_path / "syn"
+    data.mkdir()
+    (data / "manifest.json").write_text('{"seed": 5}')
+    model = torch.nn.Linear(2, 2)
+    model.name = "lin"
+    cache = EvaluationCache(tmp_path / "cache.json")
+    assert cache.metrics(model, data)["rmse5"] == 2.0
+    assert EvaluationCache(tmp_path / "cache.json").metrics(model, data)["ade"]["local"] == 1.0
+    assert calls == ["lin"]  # the second came from the file
+    with torch.no_grad():
+        model.weight.add_(1.0)
+    cache.metrics(model, data)
+    (data / "manifest.json").write_text('{"seed": 6}')
+    cache.metrics(model, data)
+    assert calls == ["lin"] * 3  # new weights, then new data: evaluated again
