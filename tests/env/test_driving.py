@@ -129,6 +129,17 @@ def test_vectorised_episodes_end_and_restart() -> None:
     assert np.allclose([i["terminal_observation"][5] * 50.0 for i in infos], 1.75, rtol=1e-5)
 
 
+@needs_rl
+def test_without_termination_a_collision_is_bootstrapped_like_the_horizon() -> None:
+    ws, _ = _collision_windows()
+    env = DrivingVecEnv(ws, EnvConfig(), n_scenes=3, terminate=False)
+    env.reset()
+    for _ in range(2):
+        _, _, dones, infos = env.step(np.zeros((3, 2)))
+    assert dones.all() and env.events["collision"] == 3  # still counted and named
+    assert all(i["event"] == "collision" and i["TimeLimit.truncated"] for i in infos)
+
+
 def test_leaving_the_road_worked_by_hand() -> None:
     # The road is three recorded points on the x axis, the margin 2.5 m: at 10 m/s in
     # 0.1 s steps the ego is 1, 2, then 3 m past the last one, off the road at step 3.

@@ -10,9 +10,12 @@ shared policy.  An episode starts at a window's last observed step and lasts its
 future horizon; it ends early, for the whole scene, when a controlled agent collides
 or leaves the road.  The agent that did is *terminated*; the scene's other controlled
 agents are *truncated* (``TimeLimit.truncated``, so their values are bootstrapped), as
-are all of them at the horizon.  Each ending is counted in :attr:`DrivingVecEnv.events`
-and named in the ``event`` of the agents' ``info``.  The scene is then replaced by a
-new window.
+are all of them at the horizon; with ``terminate=False`` the agent that collided or left
+the road is truncated too, so that ending costs it nothing a continued episode would have
+earned (under a reward that is never negative, such as GAIL's, ending an episode is
+otherwise a loss the policy learns to avoid by slowing down).  Each ending is counted
+in :attr:`DrivingVecEnv.events` and named in the ``event`` of the agents' ``info``.  The
+scene is then replaced by a new window.
 
 :class:`DrivingEnv` is the same for one scene and one agent, a ``gymnasium.Env``.
 Needs the ``rl`` extra (gymnasium, stable-baselines3).
@@ -65,11 +68,13 @@ class DrivingVecEnv(VecEnv):
         agents_per_scene: int = 1,
         seed: int = 0,
         focal_only: bool = True,
+        terminate: bool = True,
     ) -> None:
         if n_scenes < 1:
             raise CftrajError(f"n_scenes must be >= 1, got {n_scenes}")
         self.pool = ScenePool(ws, config, agents_per_scene, focal_only)
         self.n_scenes, self.per_scene = n_scenes, agents_per_scene
+        self.terminate = terminate
         self.rng = np.random.default_rng(seed)
         self.events = {"collision": 0, "offroad": 0, "horizon": 0}
         obs, act = spaces(config)
@@ -107,7 +112,7 @@ class DrivingVecEnv(VecEnv):
             for e in np.flatnonzero(dones):  # the API wants one dict per environment
                 infos[e] = {
                     "terminal_observation": obs[e].copy(),
-                    "TimeLimit.truncated": not own[e],
+                    "TimeLimit.truncated": not (own[e] and self.terminate),
                     "event": str(first[e]) if own[e] else "horizon",
                 }
             self.events["collision"] += int(collided.sum())

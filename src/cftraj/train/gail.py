@@ -102,7 +102,13 @@ class GAILSession:
         env_cfg = c.env()
         self.model = model
         self.venv = DrivingVecEnv(
-            train_ws, env_cfg, c.n_scenes, c.agents_per_scene, seed, focal_only=not model.shared
+            train_ws,
+            env_cfg,
+            c.n_scenes,
+            c.agents_per_scene,
+            seed,
+            focal_only=not model.shared,
+            terminate=c.terminate,
         )
         demos = expert_demonstrations(train_ws, env_cfg, c.demo_windows, model.shared, seed)
         if len(demos.obs) < c.demo_batch_size:

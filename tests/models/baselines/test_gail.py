@@ -154,3 +154,10 @@ def test_steering_starts_narrower_than_acceleration() -> None:
     assert model.policy.log_std.tolist() == [-1.0, -4.5]
     model = build_model("ps-gail", {**SMALL, "steer_log_std_init": -2.0}, CONTEXT)
     assert model.policy.log_std.tolist() == [-1.0, -2.0]
+
+
+@pytest.mark.parametrize("terminate", [True, False])
+def test_terminate_reaches_the_training_environment(terminate: bool) -> None:
+    model = build_model("ps-gail", {**SMALL, "terminate": terminate}, CONTEXT)
+    session = GAILSession(model, lane_windows(40), seed=0)
+    assert session.venv.terminate is terminate

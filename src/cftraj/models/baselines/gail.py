@@ -83,6 +83,11 @@ class GAILConfig:
         disc_updates: discriminator updates per round (one round = one PPO rollout
             and update).
         demo_windows: windows whose recorded futures become demonstrations.
+        terminate: whether a training episode that ends in a collision or off the road
+            is terminal for the agent that caused it (the papers'); False bootstraps its
+            value as at the horizon.  GAIL's reward, -log(1 - D), is never negative, so
+            a terminal ending forfeits reward and the policy learns to avoid it by
+            driving slower than the recorded drivers (docs/gail.md).
         val_windows: validation windows whose rollout ADE selects the kept weights.
     """
 
@@ -112,6 +117,7 @@ class GAILConfig:
     disc_updates: int = 2
     demo_windows: int = 500
     val_windows: int = 128
+    terminate: bool = True
 
     def __post_init__(self) -> None:
         self.env()  # the environment's own checks
