@@ -45,6 +45,8 @@ MODELS = (
     "mfp",
     "matf-gan",
     "cvgmm-vim",
+    "gail-gru",
+    "ps-gail",
 )
 FILES = ("model.safetensors", "model.json", "provenance.json")
 

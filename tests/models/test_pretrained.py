@@ -26,7 +26,7 @@ ROOT = Path(cftraj.__file__).parent / "pretrained"
 #: Every learned model of the benchmark is shipped.
 SHIPPED = {
     *("teacher", "cf-lstm", "v-lstm", "s-lstm", "cs-lstm", "s-gan", "vae"),
-    *("mfp", "matf-gan", "cvgmm-vim"),
+    *("mfp", "matf-gan", "cvgmm-vim", "gail-gru", "ps-gail"),
 }
 
 
@@ -74,7 +74,7 @@ ADDED_SINCE = {"collision_recall", "collision_false_rate", "collision_counts"}
 
 def _close(got: object, want: object, path: str = "") -> None:
     if isinstance(want, dict):
-        assert isinstance(got, dict) and set(got) - ADDED_SINCE == set(want), path
+        assert isinstance(got, dict) and set(got) - ADDED_SINCE == set(want) - ADDED_SINCE, path
         for k in want:
             _close(got[k], want[k], f"{path}.{k}")
     elif isinstance(want, float):
@@ -108,3 +108,23 @@ def test_packaged_models_reproduce_their_recorded_metrics(tmp_path: Path) -> Non
         for g, w in zip(got, want, strict=True):
             assert g["split"] == w["split"] and g["n_trajectories"] == w["n_trajectories"]
             _close(g["metrics"], w["metrics"], f"{name}/{w['split']}")
+
+
+def test_packaged_models_whose_extra_is_missing_are_skipped_with_a_note(
+    monkeypatch, capsys
+) -> None:
+    from cftraj.commands._checks import packaged_models_here
+    from cftraj.models import missing_extra
+    from cftraj.models.baselines.gail import GAILGRU, PSGAIL
+
+    names = ["cs-lstm", "gail-gru", "ps-gail"]
+    assert missing_extra("cs-lstm") is None and missing_extra("cv") is None
+    if missing_extra("gail-gru") is None:  # the rl extra is installed here
+        assert packaged_models_here(names) == names
+        assert capsys.readouterr().err == ""
+    for cls in (GAILGRU, PSGAIL):
+        monkeypatch.setattr(cls, "extra_modules", ("cftraj_no_such_module",))
+    assert missing_extra("gail-gru") == "rl"
+    assert packaged_models_here(names) == ["cs-lstm"]
+    err = capsys.readouterr().err
+    assert "gail-gru, ps-gail need the rl extra" in err and "pip install 'cftraj[rl]'" in err

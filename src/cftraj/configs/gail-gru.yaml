@@ -23,6 +23,6 @@ sample:
   samples: 6
 train:
   # Rounds (one PPO rollout and update, then the discriminator's updates), validated
-  # every 20 (docs/gail.md).
-  max_steps: 300
+  # every 20; the packaged run's best validation came at round 2,500 of 4,263 (docs/gail.md).
+  max_steps: 4000
   val_every_steps: 20

@@ -23,6 +23,6 @@ sample:
   samples: 6
 train:
   # Rounds (one PPO rollout and update, then the discriminator's updates), validated
-  # every 20 (docs/gail.md).
-  max_steps: 300
+  # every 20; the packaged run's best validation came at round 1,420 of 2,907 (docs/gail.md).
+  max_steps: 3000
   val_every_steps: 20

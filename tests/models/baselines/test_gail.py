@@ -153,7 +153,7 @@ def test_steering_starts_narrower_than_acceleration() -> None:
     model = build_model("gail-gru", {**SMALL, "log_std_init": -1.0}, CONTEXT)
     assert model.policy.log_std.tolist() == [-1.0, -4.5]
     model = build_model("ps-gail", {**SMALL, "steer_log_std_init": -2.0}, CONTEXT)
-    assert model.policy.log_std.tolist() == [-1.0, -2.0]
+    assert model.policy.log_std.tolist() == [-2.5, -2.0]
 
 
 @pytest.mark.parametrize("terminate", [True, False])

@@ -65,12 +65,13 @@ class GAILConfig:
         gru_dim: the policy's (and the value function's) GRU state width.
         hidden_dim: width of the MLP layer after each GRU.
         log_std_init: initial log standard deviation of the Gaussian acceleration
-            (of the action scaled to [-1, 1]).
-        steer_log_std_init: the same for the steering angle.  The recorded drivers'
-            steering is narrow (half of it within 0.003 rad on the synthetic benchmark,
-            where a quarter of their accelerations exceed 1 m/s²): a steering spread
-            as wide as the acceleration's sends the policy's training episodes off the
-            road (docs/gail.md).
+            (of the action scaled to [-1, 1]): -2.5, narrower than the recorded
+            drivers' spread (1.6 m/s²), so that the policy's mean, which predictions
+            roll out, has to carry their behaviour (docs/gail.md).
+        steer_log_std_init: the same for the steering angle, -4.5: nine tenths of the
+            recorded steering lie within 0.003 rad on the synthetic benchmark, and a
+            spread as wide as the acceleration's sends most training episodes off the
+            road.
         n_scenes: scenes simulated at once while training.
         agents_per_scene: controlled agents per training scene (1 for GAIL-GRU).
         n_steps: environment steps per controlled agent in each PPO rollout.
@@ -99,7 +100,7 @@ class GAILConfig:
     road_margin: float = 5.0
     gru_dim: int = 64
     hidden_dim: int = 64
-    log_std_init: float = -1.0
+    log_std_init: float = -2.5
     steer_log_std_init: float = -4.5
     n_scenes: int = 16
     agents_per_scene: int = 1
