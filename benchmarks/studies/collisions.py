@@ -17,7 +17,9 @@ part of the flagship contributes:
 * ``cf-lstm``: as packaged (the selection);
 * ``cf-lstm + joint + refine``: the selection, then the refinement;
 * ``cf-lstm + joint + refine after 2 s``: the same with the first 2 s kept as
-  predicted (collisions that near are the history's).
+  predicted (collisions that near are the history's);
+* ``gail-gru``, ``ps-gail``: the packaged imitation policies, rolled out (for the
+  ``packaged`` source only).
 
 A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
 folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
@@ -41,12 +43,13 @@ import argparse
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import render
+from cftraj.bench.collisions_page import render, seed_table
+from cftraj.bench.tables import parse_table, write_table
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
@@ -79,7 +82,12 @@ VARIANTS = (
     Variant("cf-lstm", "cf-lstm"),
     Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
     Variant("cf-lstm + joint + refine after 2 s", "cf-lstm", REFINE_AFTER_2S),
+    # Policies rolled out in the driving environment (docs/gail.md); packaged weights only.
+    Variant("gail-gru", "gail-gru"),
+    Variant("ps-gail", "ps-gail"),
 )
+#: The models whose weights a run-folder source does not hold.
+PACKAGED_ONLY = ("gail-gru", "ps-gail")
 
 
 PACKAGED = "packaged"
@@ -137,6 +145,13 @@ def main() -> None:
     )
     ap.add_argument("--out", type=Path, default=None, help="markdown file written")
     ap.add_argument("--cache", type=Path, default=None, help="JSON of evaluations kept")
+    ap.add_argument(
+        "--table-out",
+        type=Path,
+        default=None,
+        help="table file (docs/results/tables/...) of the first source's mean ± std over "
+        "the datasets",
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--part", choices=("test", "val"), default="test")
     args = ap.parse_args()
@@ -158,6 +173,8 @@ def main() -> None:
         for source in args.runs:
             rows = {}
             for variant in VARIANTS:
+                if source != PACKAGED and variant.model in PACKAGED_ONLY:
+                    continue
                 predictor = load(variant, source)
                 key = cache_key(variant, predictor, manifest_sha) + f"|{args.part}"
                 t0 = time.perf_counter()
@@ -188,6 +205,12 @@ def main() -> None:
         with atomic_path(args.out) as tmp:
             tmp.write_text(text)
         write_json_atomic(args.out.with_suffix(".json"), results)
+    if args.table_out is not None:
+        rows = [d["rows"][args.runs[0]] for d in datasets]
+        seeds = ", ".join(str(d["seed"]) for d in datasets)
+        about = f"mean ± std over seeds {seeds}, {args.part} parts, weights {args.runs[0]}"
+        write_table(args.table_out, replace(parse_table(seed_table(rows).splitlines()),
+                                            about=about, command=command))  # fmt: skip
 
 
 if __name__ == "__main__":

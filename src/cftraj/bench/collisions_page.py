@@ -51,9 +51,10 @@ def _mean_std(values: list[float], digits: int) -> str:
 
 def seed_table(per_run: list[dict[str, dict[str, float]]]) -> str:
     """Each variant's mean ± std (sample std) over several evaluations (training seeds
-    or datasets); every ratio is taken within one evaluation before averaging."""
+    or datasets) that all have it; every ratio is taken within one evaluation before
+    averaging."""
     lines = [HEAD]
-    for label in per_run[0]:
+    for label in [k for k in per_run[0] if all(k in rows for rows in per_run)]:
         col = {
             k: [rows[label][k] for rows in per_run]
             for k in ("pred_pred", "pred_gt", "recall", "false", "samples", "ade", "rmse5")
