@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -74,7 +75,9 @@ def run_row(label: str, run: Path) -> tuple[str, ...]:
         f"{seconds / 60:.0f} min",
         f"{ade[best]:.2f} (round {int(rounds[best])})",
         f"{plateau}",
-        f"{ade[third].mean():.2f} ± {ade[third].std(ddof=1):.2f}",
+        f"{ade[third].mean():.2f} ± {ade[third].std(ddof=1):.2f}"
+        if len(ade[third]) > 1
+        else f"{ade[third].mean():.2f} (one validation)",
         f"{tail('disc_acc'):.2f}",
         f"{100 * tail('offroad_rate'):.0f} % / {100 * tail('collision_rate'):.0f} %",
     )
@@ -97,7 +100,8 @@ def main() -> None:
             raise SystemExit(f"--runs {item!r}: give LABEL=RUN, RUN a GAIL run folder")
         runs[label] = Path(path)
     command = "python benchmarks/studies/gail_plateau.py " + " ".join(
-        ["--runs", *(f"{k}={v.name}" for k, v in runs.items()), "--train-data",
+        ["--runs", *(shlex.quote(f"{k}={v.parent.name}/{v.name}") for k, v in runs.items()),
+         "--train-data",
          args.train_data.name, "--data-dir", *(d.name for d in args.data_dir)]
     )  # fmt: skip
     cv_val = cv_validation_ade(next(iter(runs.values())), args.train_data)
