@@ -37,6 +37,7 @@ nav:
       - Training: training.md
       - Collision avoidance: collisions.md
       - The scene viewer: viewer.md
+      - What transfers to your data: transfer.md
   - Datasets:
       - Synthetic (SUMO): synthetic.md
       - NGSIM: ngsim.md

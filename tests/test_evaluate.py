@@ -365,3 +365,19 @@ def test_the_average_pools_collision_recall_over_splits() -> None:
                                                    "false": 7}  # fmt: skip
     none = average_results([entry("a", 0, 0, 1, 10), entry("b", 0, 0, 0, 10)])
     assert none["metrics"]["collision_recall"] == {"pred_pred": None}
+
+
+def test_a_model_evaluated_on_another_kind_of_data_is_warned_about(
+    tmp_path: Path, vlstm_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # vlstm_run was trained on the toy dataset: no warning there.
+    args = ["evaluate", "--dataset", "toy", "--data-dir", str(tmp_path), "--split", "main"]
+    assert main([*args, "--checkpoint", str(vlstm_run)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert main([*args, "--model", "cv"]) == 0  # nothing trained, nothing to transfer
+    assert "warning" not in capsys.readouterr().err
+    # The packaged weights were trained on the synthetic benchmark.
+    assert main([*args, "--model", "v-lstm", "--pretrained"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the packaged v-lstm was trained on 'synthetic' data" in err
+    assert "evaluated on 'toy'" in err and "docs/transfer.md" in err

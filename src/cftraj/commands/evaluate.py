@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from cftraj.commands._checks import check_device, model_inputs
@@ -119,6 +120,23 @@ def _add_sampling_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def transfer_warning(predictor: object, dataset: str, pretrained: bool) -> str | None:
+    """What to say when a model trained on one kind of data is evaluated on another
+    (docs/transfer.md: the synthetic models do not beat constant velocity on real
+    recordings), or None where it was trained on this kind."""
+    context = getattr(predictor, "context", None)
+    trained = getattr(context, "dataset", None)
+    if trained is None or trained == dataset:
+        return None
+    whose = "the packaged" if pretrained else "this"
+    return (
+        f"{whose} {predictor.name} was trained on {trained!r} data and is evaluated on "
+        f"{dataset!r}: models do not transfer between kinds of data unchecked (the "
+        "synthetic ones lose to constant velocity on real recordings, docs/transfer.md); "
+        f"compare --model cv, or train on {dataset!r} (cftraj train)"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from cftraj.config import parse_overrides
     from cftraj.data.registry import get_dataset
@@ -145,6 +163,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.data_dir.exists():
         raise CftrajError(f"{args.data_dir}: no such file or folder")
     predictor = get_predictor(args.model, args.checkpoint, args.pretrained)
+    warning = transfer_warning(predictor, info.name, args.pretrained)
+    if warning:
+        print(f"cftraj: warning: {warning}", file=sys.stderr)
     set_sampling(
         predictor,
         args.sample_spread,
