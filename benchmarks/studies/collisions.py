@@ -50,6 +50,7 @@ import torch
 
 from cftraj.bench.collisions_page import render, seed_table
 from cftraj.bench.tables import parse_table, write_table
+from cftraj.bench.unseen import weights_digest
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
@@ -106,13 +107,8 @@ def load(variant: Variant, source: str) -> object:
 
 def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
     """What an evaluation depends on: the data, the variant's settings and the weights."""
-    digest = hashlib.sha256()
-    if isinstance(predictor, torch.nn.Module):
-        for name, tensor in predictor.state_dict().items():
-            digest.update(name.encode())
-            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
     settings = json.dumps(variant.overrides, sort_keys=True)
-    return f"{manifest_sha}|{variant.model}|{settings}|{digest.hexdigest()}"
+    return f"{manifest_sha}|{variant.model}|{settings}|{weights_digest(predictor)}"
 
 
 def averages(predictor: object, data_dir: Path, part: str = "test") -> dict[str, float]:

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.tables import Table, write_table
+from cftraj.bench.tables import Table
+from cftraj.bench.unseen import publish
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.models import get_predictor, missing_extra
@@ -84,10 +85,8 @@ def main() -> None:
         f"splits {', '.join(splits)}, test parts, averages over the splits",
         command=command,
     )  # fmt: skip
-    print(table.markdown())
-    print(f"\nReproduce: {command}")
-    if args.tables_out is not None:
-        write_table(args.tables_out / f"{args.name or args.dataset}.json", table)
+    name = f"{args.name or args.dataset}.json"
+    publish(table, None if args.tables_out is None else args.tables_out / name)
 
 
 if __name__ == "__main__":

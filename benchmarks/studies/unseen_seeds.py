@@ -25,8 +25,8 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.tables import Table, write_table
-from cftraj.bench.unseen import SPLITS, EvaluationCache, ratio_cells
+from cftraj.bench.tables import Table
+from cftraj.bench.unseen import SPLITS, EvaluationCache, publish, ratio_cells
 from cftraj.models import get_predictor, missing_extra
 from cftraj.models.pretrained import available_pretrained
 from cftraj.progress import progress_bar
@@ -93,10 +93,7 @@ def main() -> None:
         f"({args.clips:,} clips each), mean ± std over the seeds",
         command=command,
     )
-    print(table.markdown())
-    print(f"\nReproduce: {command}")
-    if args.tables_out is not None:
-        write_table(args.tables_out / f"{args.name}.json", table)
+    publish(table, None if args.tables_out is None else args.tables_out / f"{args.name}.json")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,22 @@ def _scene(gen: torch.Generator, batch: int, n: int, t: int, spread: float):
     return traj, valid
 
 
+def _same_without_and_with_the_grid(
+    monkeypatch: pytest.MonkeyPatch,
+    first_step,
+    *args,
+    **kw,  # noqa: ANN001, ANN002, ANN003
+) -> torch.Tensor:
+    """``first_step(*args, **kw)`` computed over all pairs and through the grid (from 2
+    agents); asserts both are equal and returns it."""
+    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 10**9)
+    dense = first_step(*args, **kw)
+    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 2)
+    sparse = first_step(*args, **kw)
+    assert torch.equal(dense, sparse)
+    return dense
+
+
 @pytest.mark.parametrize("with_others", [False, True])
 def test_discs_are_the_same_with_the_grid(
     monkeypatch: pytest.MonkeyPatch, with_others: bool
@@ -68,11 +84,9 @@ def test_discs_are_the_same_with_the_grid(
     traj, valid = _scene(gen, 3, 150, 12, 1.5)
     others = traj + torch.randn(traj.shape, generator=gen) * 0.3 if with_others else None
     kw = {"others": others, "others_valid": valid if with_others else None}
-    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 10**9)
-    dense = first_collision_step(traj, valid, 0.3, **kw)
-    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 2)
-    sparse = first_collision_step(traj, valid, 0.3, **kw)
-    assert torch.equal(dense, sparse)
+    dense = _same_without_and_with_the_grid(
+        monkeypatch, first_collision_step, traj, valid, 0.3, **kw
+    )
     assert (dense < 12).sum() > 20 and (dense == 12).sum() > 20  # both kinds present
 
 
@@ -87,11 +101,9 @@ def test_boxes_are_the_same_with_the_grid(
     heading0 = torch.rand(2, 120, generator=gen) * 6.28
     others = traj + torch.randn(traj.shape, generator=gen) if with_others else None
     kw = {"heading0": heading0, "others": others}
-    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 10**9)
-    dense = first_collision_step_boxes(traj, valid, length, width, **kw)
-    monkeypatch.setattr(collisions, "SPARSE_AGENTS", 2)
-    sparse = first_collision_step_boxes(traj, valid, length, width, **kw)
-    assert torch.equal(dense, sparse)
+    dense = _same_without_and_with_the_grid(
+        monkeypatch, first_collision_step_boxes, traj, valid, length, width, **kw
+    )
     assert (dense < 10).sum() > 10 and (dense == 10).sum() > 10
 
 

@@ -16,12 +16,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from cftraj.bench.tables import Table, write_table
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import write_json_atomic
 from cftraj.results import with_averages
 
-__all__ = ["SPLITS", "EvaluationCache", "mean_std", "ratio_cells"]
+__all__ = ["SPLITS", "EvaluationCache", "mean_std", "publish", "ratio_cells", "weights_digest"]
 
 #: The synthetic benchmark's scenarios, in the order tables show them.
 SPLITS = ("highway", "local", "intersection", "aggressive")
@@ -34,7 +35,9 @@ def mean_std(values: list[float], digits: int = 3) -> str:
     return f"{float(t.mean()):.{digits}f} ± {std:.{digits}f}"
 
 
-def _digest(predictor: object) -> str:
+def weights_digest(predictor: object) -> str:
+    """SHA-256 of a model's weights (names and bytes, in ``state_dict`` order); of
+    nothing for a predictor without weights (constant velocity)."""
     digest = hashlib.sha256()
     if isinstance(predictor, torch.nn.Module):
         for name, tensor in predictor.state_dict().items():
@@ -56,7 +59,7 @@ class EvaluationCache:
         """``rmse5`` (average of the scenarios), each scenario's ``ade`` and, for a
         model that samples, its ``min_ade`` over its samples."""
         manifest = hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest()
-        key = f"{manifest}|{getattr(predictor, 'name', '')}|{_digest(predictor)}"
+        key = f"{manifest}|{getattr(predictor, 'name', '')}|{weights_digest(predictor)}"
         if key not in self.entries:
             info = get_dataset("synthetic")
             entries = with_averages(evaluate_splits(predictor, info, data_dir, list(SPLITS)))
@@ -81,3 +84,12 @@ def ratio_cells(got: list[dict], cv: list[dict], ade: str = "ade") -> tuple[str,
     by = {s: [g[ade][s] / c["ade"][s] for g, c in zip(got, cv, strict=True)] for s in SPLITS}
     worst = [max(by[s][i] for s in SPLITS) for i in range(len(got))]
     return (mean_std(rmse), *(mean_std(by[s]) for s in SPLITS), mean_std(worst))
+
+
+def publish(table: Table, path: Path | None) -> None:
+    """Print a study's table and the command that reproduces it; write it as the docs'
+    table file ``path`` when given."""
+    print(table.markdown())
+    print(f"\nReproduce: {table.command}")
+    if path is not None:
+        write_table(path, table)
