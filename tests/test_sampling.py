@@ -4,10 +4,13 @@ it once was."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 import yaml
 
 from cftraj.config import ConfigError
@@ -15,13 +18,16 @@ from cftraj.data.grid import GridSpec
 from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.windows import WindowSpec
 from cftraj.models import build_model, create_predictor, load_predictor
+from cftraj.models.components import sample_collisions
 from cftraj.models.learned import ModelContext
 from cftraj.sampling import SamplingConfig, split_old_keys, update
 from cftraj.train.config import effective_config
+from tests.models.components._batches import batch_from_rows
 
 CTX = ModelContext(
     WindowSpec(0.4, 4, 3), grid=GridSpec.metric(5, 3, 2.0), collision=CollisionGeometry()
 )
+DISCS = CollisionGeometry()
 
 
 @pytest.mark.parametrize(
@@ -36,6 +42,7 @@ CTX = ModelContext(
         ({"draws": "halton"}, "draws must be iid or sobol"),
         ({"shape": "curved"}, "shape must be gaussian or polar or polar-window"),
         ({"mean": "median"}, "mean must be selected or network"),
+        ({"refine_samples": True}, "refine_samples needs refine_steps > 0"),
     ],
 )
 def test_a_bad_setting_is_refused_when_it_is_made(changes: dict, message: str) -> None:
@@ -172,3 +179,22 @@ def test_an_old_run_folder_resumes_with_its_sampling_mapped(
         "model_config": {"hidden_dim": 16, "eval_samples": 2, "joint_samples": 3},
     }
     assert as_today(before) == as_today(today)
+
+
+def test_refine_samples_separates_a_predictor_s_joint_samples() -> None:
+    # Two walkers head-on, 0.1 m apart sideways: the samples of a (random-weight)
+    # V-LSTM around constant velocity collide (some of them); refined, none does.
+    hist = np.stack(
+        [np.stack([np.arange(4) * 0.4 - 2.0, np.full(4, -0.05)], 1),
+         np.stack([2.0 - np.arange(4) * 0.4, np.full(4, 0.05)], 1)]
+    )  # fmt: skip
+    batch = batch_from_rows(hist, [2], n_fut=3)
+    batch = dataclasses.replace(batch, hist_vel=torch.full_like(batch.hist, 0.0))
+    model = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    model.eval()
+    update(model, samples=6, spread=0.05)
+    drawn = model.predict(batch).samples
+    assert drawn is not None and sample_collisions(batch, drawn, DISCS).any()
+    update(model, refine_steps=100, refine_samples=True)
+    refined = model.predict(batch).samples
+    assert refined is not None and not sample_collisions(batch, refined, DISCS).any()

@@ -18,6 +18,8 @@ part of the flagship contributes:
 * ``cf-lstm + joint + refine``: the selection, then the refinement;
 * ``cf-lstm + joint + refine after 2 s``: the same with the first 2 s kept as
   predicted (collisions that near are the history's);
+* ``cf-lstm + joint + refine, samples too``: the selection, then the refinement of the
+  mean and of each of the 20 joint samples for best-of-K (``samples %``);
 * ``gail-gru``, ``ps-gail``: the packaged imitation policies, rolled out (for the
   ``packaged`` source only).
 
@@ -64,6 +66,8 @@ JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.2
 #: validation windows of seed 21 (docs/collisions.md); and with its first 2 s kept.
 REFINE = {"refine_steps": 200, "refine_weight": 1.0, "refine_after": 0.0}
 REFINE_AFTER_2S = {**REFINE, "refine_after": 2.0}
+#: The refinement of the mean and of each joint sample (``samples %``).
+REFINE_SAMPLES = {**REFINE, "refine_samples": True}
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,7 @@ VARIANTS = (
     Variant("cf-lstm", "cf-lstm"),
     Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
     Variant("cf-lstm + joint + refine after 2 s", "cf-lstm", REFINE_AFTER_2S),
+    Variant("cf-lstm + joint + refine, samples too", "cf-lstm", REFINE_SAMPLES),
     # Policies rolled out in the driving environment (docs/gail.md); packaged weights only.
     Variant("gail-gru", "gail-gru"),
     Variant("ps-gail", "ps-gail"),

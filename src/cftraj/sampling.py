@@ -99,6 +99,9 @@ class SamplingConfig:
             one the history already commits the agents to.
         refine_move: the most one step moves a point, metres (``refine_steps`` times it
             bounds how far a future is moved).
+        refine_samples: the samples (for best-of-K metrics) refined too, each joint
+            sample of a window (sample ``k`` of every agent) as one scene, in the
+            metric of the Gaussians they are drawn from.
     """
 
     samples: int = 0
@@ -115,6 +118,7 @@ class SamplingConfig:
     refine_weight: float = 1.0
     refine_after: float = 0.0
     refine_move: float = 0.1
+    refine_samples: bool = False
 
     def __post_init__(self) -> None:
         if not (0 <= self.samples <= MAX_SAMPLES and 0 <= self.joint_samples <= MAX_SAMPLES):
@@ -130,6 +134,8 @@ class SamplingConfig:
             raise ValueError("refine_steps must be from 0 to 1,000 and refine_weight > 0")
         if not self.refine_move > 0:
             raise ValueError(f"refine_move must be > 0 metres, got {self.refine_move}")
+        if self.refine_samples and self.refine_steps == 0:
+            raise ValueError("refine_samples needs refine_steps > 0 (the refinement's budget)")
         if not self.refine_after >= 0:
             raise ValueError(f"refine_after must be >= 0 seconds, got {self.refine_after}")
         for name, choices in (

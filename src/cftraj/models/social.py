@@ -287,6 +287,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         Gaussians (for best-of-K metrics)."""
         sc = self.sampling
         network = out
+        around = out.gaussian  # what the samples are drawn from
         if sc.joint_samples > 0:
             out = self.select_joint(batch, out)
         if sc.refine_steps > 0:
@@ -295,7 +296,30 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             around = (network if sc.mean == "network" else out).gaussian
             assert around is not None
             out = ModelOutput(out.mean, out.gaussian, self.draw_samples(batch, around), out.aux)
+        if sc.refine_samples and out.samples is not None and around is not None:
+            samples = refine_apart(
+                batch, around, self.collision_geometry("refinement"),
+                candidates=out.samples, **self.refine_settings(),
+            )  # fmt: skip
+            out = ModelOutput(out.mean, out.gaussian, samples, out.aux)
         return out
+
+    def collision_geometry(self, what: str) -> CollisionGeometry:
+        """The dataset's collision geometry, which ``what`` (a test-time step) needs."""
+        if self.context.collision is None:
+            raise ValueError(f"joint {what} needs the dataset's collision geometry")
+        return self.context.collision
+
+    def refine_settings(self) -> dict[str, Any]:
+        """:func:`~cftraj.models.components.refine_apart`'s settings from the sampling
+        config's ``refine_*``."""
+        sc = self.sampling
+        return {
+            "steps": sc.refine_steps,
+            "weight": sc.refine_weight,
+            "keep_first": int(round(sc.refine_after / self.context.dt)),
+            "max_move": sc.refine_move,
+        }
 
     def draw_samples(self, batch: SceneBatch, gaussian: Tensor) -> Tensor:
         """``(N, K, F, 2)`` samples of the Gaussians ``gaussian`` ``(N, F, 5)`` under the
@@ -323,18 +347,8 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         """The means moved apart where the agents overlap, the spreads kept (the
         sampling config's ``refine_*``; :func:`~cftraj.models.components.refine_apart`)."""
         assert out.gaussian is not None
-        sc = self.sampling
-        if self.context.collision is None:
-            raise ValueError("joint refinement needs the dataset's collision geometry")
-        mean = refine_apart(
-            batch,
-            out.gaussian,
-            self.context.collision,
-            steps=sc.refine_steps,
-            weight=sc.refine_weight,
-            keep_first=int(round(sc.refine_after / self.context.dt)),
-            max_move=sc.refine_move,
-        )
+        geometry = self.collision_geometry("refinement")
+        mean = refine_apart(batch, out.gaussian, geometry, **self.refine_settings())
         gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
         return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
 
@@ -345,8 +359,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         holds the choice per window (0: the mean)."""
         assert out.mean is not None and out.gaussian is not None
         sc = self.sampling
-        if self.context.collision is None:
-            raise ValueError("joint selection needs the dataset's collision geometry")
+        geometry = self.collision_geometry("selection")
         if out.samples is not None:
             drawn, score = out.samples, None
         else:
@@ -358,9 +371,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             )
             score = torch.cat([score.new_zeros(score.shape[0], 1), score], dim=1)
         candidates = torch.cat([out.mean[:, None], drawn], dim=1)
-        index = choose_joint(
-            batch, candidates, score, self.context.collision, sc.joint_collision_weight
-        )
+        index = choose_joint(batch, candidates, score, geometry, sc.joint_collision_weight)
         rows = torch.arange(batch.num_rows, device=index.device)
         mean = candidates[rows, index[batch.window]]
         gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)

@@ -1,14 +1,17 @@
 """Test-time joint refinement: it separates a constructed colliding pair, moving the
-less certain agent more, and leaves a scene without collisions unchanged."""
+less certain agent more, leaves a scene without collisions unchanged, and refines each
+joint sample of a window as a scene of its own."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from cftraj.data.registry import CollisionGeometry
 from cftraj.evaluate import batch_collisions
-from cftraj.models.components import covariances, refine_apart
+from cftraj.metrics.collisions import headings_from_motion
+from cftraj.models.components import covariances, refine_apart, sample_collisions, scene_hits
 from tests.models.components._batches import batch_from_rows
 
 DISCS = CollisionGeometry("circle", 0.3)
@@ -85,3 +88,46 @@ def test_boxes_are_separated_too() -> None:
     assert batch_collisions(batch, g[..., :2], box)["pred_pred"].all()
     refined = refine_apart(batch, g, box, steps=60)
     assert not batch_collisions(batch, refined, box)["pred_pred"].any()
+
+
+def test_each_joint_sample_is_refined_as_a_scene_of_its_own() -> None:
+    # Three joint samples of two windows: in sample 0 the walkers of window 0 meet, in
+    # sample 1 they pass far apart, in sample 2 they meet elsewhere; window 1 (one pair
+    # passing wide) never collides.
+    batch, g = _scene(
+        [(0.0, -0.1), (6.0, 0.1), (0.0, 20.0), (6.0, 24.0)],
+        [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0), (-1.0, 0.0)],
+    )
+    batch = batch_from_rows(batch.hist.numpy(), [2, 2], n_fut=6)
+    mean = g[..., :2]
+    apart = mean + torch.tensor([[0.0, -5.0], [0.0, 5.0], [0.0, 0.0], [0.0, 0.0]])[:, None]
+    shifted = mean + torch.tensor([[0.0, 2.0], [0.0, 2.0], [0.0, 0.0], [0.0, 0.0]])[:, None]
+    samples = torch.stack([mean, apart, shifted], dim=1)  # (N, K, F, 2)
+    hits = sample_collisions(batch, samples, DISCS)
+    assert hits.tolist() == [[True, False, True]] * 2 + [[False, False, False]] * 2
+    refined = refine_apart(batch, g, DISCS, candidates=samples, steps=40)
+    assert refined.shape == samples.shape
+    assert not sample_collisions(batch, refined, DISCS).any()
+    # Untouched where a scene does not collide: sample 1, and window 1 in every sample.
+    assert torch.equal(refined[:, 1], samples[:, 1])
+    assert torch.equal(refined[2:], samples[2:])
+    # The samples are refined each on its own: sample 0 as the mean alone is.
+    torch.testing.assert_close(refined[:, 0], refine_apart(batch, g, DISCS, steps=40))
+    # Moved in the same metric, so the symmetric pair of sample 2 gives way equally.
+    moved = (refined[:2, 2] - samples[:2, 2]).norm(dim=-1)
+    torch.testing.assert_close(moved[0], moved[1], rtol=0, atol=1e-4)
+
+
+def test_scene_hits_are_the_metric_s_per_row_collisions() -> None:
+    box = CollisionGeometry("box")
+    batch, g = _scene([(0.0, 0.0), (40.0, 1.0), (0.0, 30.0)], [(5.0, 0.0), (-5.0, 0.0), (5.0, 0.0)])
+    batch.extent[:] = torch.tensor([4.5, 1.8])
+    traj = batch.padded(g[..., :2])
+    ok = torch.ones(traj.shape[:3], dtype=torch.bool)
+    h0 = batch.padded(headings_from_motion(batch.hist, batch.hist_valid)[:, -1])
+    boxes = (batch.padded(batch.extent[:, 0]), batch.padded(batch.extent[:, 1]), h0)
+    hits = scene_hits(traj, ok, box, boxes)
+    assert hits[0].tolist() == batch_collisions(batch, g[..., :2], box)["pred_pred"].tolist()
+    assert hits[0].tolist() == [True, True, False]
+    with pytest.raises(ValueError, match="lengths, widths and headings"):
+        scene_hits(traj, ok, box)

@@ -39,6 +39,7 @@ from cftraj.models.components.joint import (
     joint_collisions,
     polar_samples,
     sample_collisions,
+    scene_hits,
 )
 from cftraj.models.components.nce import NCEHeads, nce_locations
 from cftraj.models.components.pooling import (
@@ -107,6 +108,7 @@ __all__ = [
     "rotate_gaussian",
     "rotate_points",
     "sample_collisions",
+    "scene_hits",
     "social_tensor",
     "to_absolute",
     "window_pairs",

@@ -36,6 +36,7 @@ __all__ = [
     "joint_collisions",
     "polar_samples",
     "sample_collisions",
+    "scene_hits",
 ]
 
 
@@ -183,10 +184,33 @@ def polar_samples(
     return last[:, None, None] + turned * scale[..., None, None], -0.5 * z.square().sum(-1)
 
 
+def scene_hits(
+    traj: Tensor,
+    ok: Tensor,
+    geometry: CollisionGeometry,
+    boxes: tuple[Tensor, Tensor, Tensor] | None = None,
+) -> Tensor:
+    """``(S, A)`` bool: agent ``a`` of scene ``s`` collides with another agent of its
+    scene (the metric's check over the whole horizon, the dataset's discs or boxes).
+
+    Args:
+        traj: ``(S, A, F, 2)`` metres (padded agents all-invalid in ``ok``).
+        ok: ``(S, A, F)`` bool.
+        boxes: ``(length, width, heading0)``, each ``(S, A)``, for box geometry.
+    """
+    if geometry.kind == "box":
+        if boxes is None:
+            raise ValueError("box collisions need the agents' lengths, widths and headings")
+        length, width, heading0 = boxes
+        first = first_collision_step_boxes(traj, ok, length, width, heading0=heading0)
+    else:
+        first = first_collision_step(traj, ok, geometry.radius)
+    return first < traj.shape[-2]
+
+
 def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: CollisionGeometry) -> Tensor:
     """``(N, K)`` bool: row ``i`` collides with another agent when every agent of its
-    window follows its candidate ``k`` (the metric's pred-vs-pred check over the whole
-    horizon, the dataset's discs or boxes).
+    window follows its candidate ``k`` (:func:`scene_hits` of each window and candidate).
 
     Args:
         candidates: ``(N, K, F, 2)`` metres, every row of the batch.
@@ -198,15 +222,15 @@ def sample_collisions(batch: SceneBatch, candidates: Tensor, geometry: Collision
     traj = traj.permute(0, 2, 1, 3, 4).reshape(b * k, a, f, 2)
     ok = batch.padded(torch.ones(n, dtype=torch.bool, device=candidates.device), False)
     ok = ok[:, None, :, None].expand(b, k, a, f).reshape(b * k, a, f)
+    boxes = None
     if geometry.kind == "box":
-        length = batch.padded(batch.extent[:, 0])[:, None].expand(b, k, a).reshape(b * k, a)
-        width = batch.padded(batch.extent[:, 1])[:, None].expand(b, k, a).reshape(b * k, a)
-        h0 = batch.padded(headings_from_motion(batch.hist, batch.hist_valid)[:, -1])
-        h0 = h0[:, None].expand(b, k, a).reshape(b * k, a)
-        first = first_collision_step_boxes(traj, ok, length, width, heading0=h0)
-    else:
-        first = first_collision_step(traj, ok, geometry.radius)
-    hits = (first < f).view(b, k, a).permute(0, 2, 1)  # (B, A, K)
+        h0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
+
+        def each(x: Tensor) -> Tensor:
+            return batch.padded(x)[:, None].expand(b, k, a).reshape(b * k, a)
+
+        boxes = (each(batch.extent[:, 0]), each(batch.extent[:, 1]), each(h0))
+    hits = scene_hits(traj, ok, geometry, boxes).view(b, k, a).permute(0, 2, 1)  # (B, A, K)
     return hits[batch.window, batch.slot()]
 
 

@@ -30,7 +30,7 @@ from cftraj.data.batch import SceneBatch
 from cftraj.data.registry import CollisionGeometry
 from cftraj.losses.collision import soft_overlap_penalty
 from cftraj.metrics.collisions import headings_from_motion
-from cftraj.models.components.joint import joint_collisions
+from cftraj.models.components.joint import joint_collisions, scene_hits
 
 __all__ = ["covariances", "overlap_geometry", "refine_apart"]
 
@@ -63,6 +63,7 @@ def refine_apart(
     gaussian: Tensor,
     geometry: CollisionGeometry,
     *,
+    candidates: Tensor | None = None,
     steps: int = 40,
     weight: float = 1.0,
     margin: float = 0.05,
@@ -71,7 +72,10 @@ def refine_apart(
     max_move: float = 0.1,
 ) -> Tensor:
     """``(N, F, 2)`` the means of ``gaussian`` ``(N, F, 5)`` (every row of ``batch``,
-    metres) refined apart as the module docstring says.
+    metres) refined apart as the module docstring says; with ``candidates``
+    ``(N, K, F, 2)`` (joint samples: candidate ``k`` of every row of a window together
+    is one scene), those ``K`` scenes of each window refined each on its own, in the
+    metric of the same covariances, ``(N, K, F, 2)``.
 
     Args:
         steps: the most gradient steps.
@@ -81,39 +85,44 @@ def refine_apart(
         keep_first: future steps left as predicted.
         max_move: the most a step moves a point, metres.
     """
-    mu = gaussian[..., :2].detach()
-    n_fut = mu.shape[1]
+    single = candidates is None
+    start = gaussian[..., :2].detach()[:, None] if candidates is None else candidates.detach()
+    n_fut = start.shape[2]
     if steps <= 0 or keep_first >= n_fut or batch.num_rows < 2:
-        return mu
-    before = joint_collisions(batch, mu[:, None], geometry)[:, 0]
-    active = before > 0  # (B,) windows still colliding
+        return start[:, 0] if single else start
+    before = joint_collisions(batch, start, geometry)  # (B, K) colliding agents per scene
+    active = before > 0  # the scenes still colliding
     if not bool(active.any()):
-        return mu
-    cov = covariances(gaussian.detach())
-    ok = batch.padded(torch.ones(batch.num_rows, dtype=torch.bool, device=mu.device), False)
-    ok = ok[..., None].expand(-1, -1, n_fut).clone()
+        return start[:, 0] if single else start
+    present = batch.padded(torch.ones(batch.num_rows, dtype=torch.bool, device=start.device), False)
+    ok = present[..., None].expand(-1, -1, n_fut).clone()  # (B, A, F)
     ok[..., :keep_first] = False
     kw = overlap_geometry(batch, geometry)
-    x, counts = mu.clone(), before
+    boxes = (kw["length"], kw["width"], kw["heading0"]) if geometry.kind == "box" else None
+    cov = batch.padded(covariances(gaussian.detach()))  # (B, A, F, 2, 2)
+    scenes = batch.padded(start).transpose(1, 2).clone()  # (B, K, A, F, 2)
+    counts = before.clone()
     for _ in range(steps):
+        # Only the scenes still colliding take part, gathered into one batch.
+        wi, ki = active.nonzero(as_tuple=True)
+        sub = {k: v[wi] if isinstance(v, Tensor) else v for k, v in kw.items()}
         with torch.enable_grad():
-            x.requires_grad_(True)
-            overlap = soft_overlap_penalty(
-                batch.padded(x), ok, margin=margin, temperature=temperature, **kw
-            )
+            x = scenes[wi, ki].requires_grad_(True)  # (M, A, F, 2)
+            overlap = soft_overlap_penalty(x, ok[wi], margin=margin, temperature=temperature, **sub)
             (grad,) = torch.autograd.grad(overlap.sum() * n_fut, x)
-        step = weight * (cov @ grad[..., None]).squeeze(-1)
-        # One scale per window, so its agents keep their shares of the way given.
-        longest = step.norm(dim=-1).amax(dim=-1)  # (N,)
-        per_window = longest.new_zeros(batch.num_windows).scatter_reduce(
-            0, batch.window, longest, "amax"
-        )
-        scale = max_move / per_window.clamp_min(max_move) * active
-        x = x.detach() - step * scale[batch.window][:, None, None]
-        counts = joint_collisions(batch, x[:, None], geometry)[:, 0]
-        active &= counts > 0
+        step = weight * (cov[wi] @ grad[..., None]).squeeze(-1)
+        # One scale per scene, so its agents keep their shares of the way given.
+        longest = step.norm(dim=-1).flatten(1).amax(dim=1)  # (M,)
+        x = x.detach() - step * (max_move / longest.clamp_min(max_move))[:, None, None, None]
+        scenes[wi, ki] = x
+        box = None if boxes is None else (boxes[0][wi], boxes[1][wi], boxes[2][wi])
+        now = scene_hits(x, present[wi, :, None].expand_as(ok[wi]), geometry, box).sum(-1)
+        counts[wi, ki] = now
+        active[wi, ki] = now > 0
         if not bool(active.any()):
             break
-    # Keep a window's refinement only where fewer of its agents collide.
-    better = (counts < before)[batch.window]
-    return torch.where(better[:, None, None], x, mu)
+    # Keep a scene's refinement only where fewer of its agents collide.
+    better = (counts < before)[batch.window]  # (N, K)
+    refined = scenes.transpose(1, 2)[batch.window, batch.slot()]  # (N, K, F, 2)
+    out = torch.where(better[..., None, None], refined, start)
+    return out[:, 0] if single else out
