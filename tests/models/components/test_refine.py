@@ -131,3 +131,21 @@ def test_scene_hits_are_the_metric_s_per_row_collisions() -> None:
     assert hits[0].tolist() == [True, True, False]
     with pytest.raises(ValueError, match="lengths, widths and headings"):
         scene_hits(traj, ok, box)
+
+
+def test_a_collision_only_in_the_kept_steps_ends_the_refinement_at_once(monkeypatch) -> None:
+    # They meet at step 1 and are apart after: nothing refinable collides, so the
+    # refinement stops after its first step instead of running its whole budget.
+    import cftraj.models.components.refine as refine
+
+    calls = []
+    penalty = refine.soft_overlap_penalty
+    monkeypatch.setattr(
+        refine, "soft_overlap_penalty", lambda *a, **k: calls.append(1) or penalty(*a, **k)
+    )
+    batch, g = _scene([(0.0, 0.0), (2.0, 0.0)], [(1.0, 0.0), (-1.0, 0.0)])
+    g = g.clone()
+    g[0, 2:, 1] += 5.0  # agent 0 swerves away after step 1
+    refined = refine_apart(batch, g, DISCS, steps=500, keep_first=2)
+    assert len(calls) == 1
+    assert torch.equal(refined, g[..., :2])  # no fewer colliding agents: kept as predicted

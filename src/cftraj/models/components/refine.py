@@ -12,11 +12,13 @@ sub-steps), each step preconditioned by the agent's own predicted covariance,
 so an agent gives way where its own prediction is unsure (later steps, along its motion
 more than across it) and the one more certain of its path moves less: steepest descent
 in the Mahalanobis metric of the prediction, stopped for a window as soon as none of its
-agents collides (the metric's own check), so each future moves about as little as the
-overlap needs.  The first ``keep_first`` steps are not refined: an overlap that near is
-what the history already commits the agents to (a collision under way is kept, not
-explained away).  A window keeps its refinement only where fewer of its agents collide
-than with its means, so refinement never adds a collision.
+agents collides in the steps refined (the metric's own check), so each future moves
+about as little as the overlap needs.  The first ``keep_first`` steps are not refined:
+an overlap that near is what the history already commits the agents to (a collision
+under way is kept, not explained away).  A window keeps its refinement only where fewer
+of its agents collide over the whole horizon than with its means, so refinement never
+adds a collision.  Joint samples are refined the same way, each window's sample ``k``
+as a scene of its own.
 """
 
 from __future__ import annotations
@@ -101,7 +103,6 @@ def refine_apart(
     boxes = (kw["length"], kw["width"], kw["heading0"]) if geometry.kind == "box" else None
     cov = batch.padded(covariances(gaussian.detach()))  # (B, A, F, 2, 2)
     scenes = batch.padded(start).transpose(1, 2).clone()  # (B, K, A, F, 2)
-    counts = before.clone()
     for _ in range(steps):
         # Only the scenes still colliding take part, gathered into one batch.
         wi, ki = active.nonzero(as_tuple=True)
@@ -115,14 +116,13 @@ def refine_apart(
         longest = step.norm(dim=-1).flatten(1).amax(dim=1)  # (M,)
         x = x.detach() - step * (max_move / longest.clamp_min(max_move))[:, None, None, None]
         scenes[wi, ki] = x
+        # Done where nothing collides in the steps refined (one in the kept steps stays).
         box = None if boxes is None else (boxes[0][wi], boxes[1][wi], boxes[2][wi])
-        now = scene_hits(x, present[wi, :, None].expand_as(ok[wi]), geometry, box).sum(-1)
-        counts[wi, ki] = now
-        active[wi, ki] = now > 0
+        active[wi, ki] = scene_hits(x, ok[wi], geometry, box).any(-1)
         if not bool(active.any()):
             break
-    # Keep a scene's refinement only where fewer of its agents collide.
-    better = (counts < before)[batch.window]  # (N, K)
     refined = scenes.transpose(1, 2)[batch.window, batch.slot()]  # (N, K, F, 2)
+    # Keep a scene's refinement only where fewer of its agents collide.
+    better = (joint_collisions(batch, refined, geometry) < before)[batch.window]  # (N, K)
     out = torch.where(better[..., None, None], refined, start)
     return out[:, 0] if single else out
