@@ -56,6 +56,11 @@ def steps(run: Path) -> str:
     return f"{info['steps']:,} steps, best at {info['best_step']:,}"
 
 
+def one(got: dict, cv: list[dict]) -> tuple[str, ...]:
+    """:func:`~cftraj.bench.unseen.ratio_cells` of one dataset: the ratios alone."""
+    return tuple(cell.split(" ± ")[0] for cell in ratio_cells([got], cv))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--source", type=Path, required=True, help="a cftraj simulate folder")
@@ -84,10 +89,10 @@ def main() -> None:
         extra = ("--teacher", str(train(args, "teacher"))) if model == "cf-lstm" else ()
         run = train(args, model, *extra)
         rows.append((f"{model}, trained here ({steps(run)})",
-                     *ratio_cells([cache.metrics(load_predictor(run), data)], cv)))  # fmt: skip
+                     *one(cache.metrics(load_predictor(run), data), cv)))  # fmt: skip
         packaged = get_predictor(model, pretrained=True)
         rows.append((f"{model}, packaged (zero-shot)",
-                     *ratio_cells([cache.metrics(packaged, data)], cv)))  # fmt: skip
+                     *one(cache.metrics(packaged, data), cv)))  # fmt: skip
     d = manifest["derived"]
     about = (
         f"{d['clips']} clips of {Path(d['from']).name} (seed {manifest['seed']}), tracker "
