@@ -16,10 +16,10 @@ part of the flagship contributes:
 * ``cf-lstm + refine``: CF-LSTM with the refinement instead of the selection;
 * ``cf-lstm``: as packaged (the selection);
 * ``cf-lstm + joint + refine``: the selection, then the refinement;
-* ``cf-lstm + joint + refine after 2 s``: the same with the first 2 s kept as
+* ``cf-lstm + joint + refine after 1 s``: the same with the first second kept as
   predicted (collisions that near are the history's);
-* ``cf-lstm + joint + refine, samples too``: the selection, then the refinement of the
-  mean and of each of the 20 joint samples for best-of-K (``samples %``);
+* ``cf-lstm + joint + refine after 1 s, samples too``: that, and each of the 20 joint
+  samples for best-of-K refined as well (``samples %``);
 * ``gail-gru``, ``ps-gail``: the packaged imitation policies, rolled out (for the
   ``packaged`` source only).
 
@@ -63,11 +63,12 @@ from cftraj.sampling import update
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
 JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
 #: The test-time joint refinement (cftraj.models.components.refine), chosen on the
-#: validation windows of seed 21 (docs/collisions.md); and with its first 2 s kept.
-REFINE = {"refine_steps": 200, "refine_weight": 1.0, "refine_after": 0.0}
-REFINE_AFTER_2S = {**REFINE, "refine_after": 2.0}
-#: The refinement of the mean and of each joint sample (``samples %``).
-REFINE_SAMPLES = {**REFINE, "refine_samples": True}
+#: validation windows of seed 21 (docs/collisions.md); and with its first second kept,
+#: the most recall there at most twice the truth's collisions.
+REFINE = {"refine_steps": 1000, "refine_weight": 1.0, "refine_after": 0.0}
+REFINE_AFTER_1S = {**REFINE, "refine_after": 1.0}
+#: That refinement of the mean and of each joint sample (``samples %``).
+REFINE_SAMPLES = {**REFINE_AFTER_1S, "refine_samples": True}
 
 
 @dataclass(frozen=True)
@@ -86,8 +87,8 @@ VARIANTS = (
     Variant("cf-lstm + refine", "cf-lstm", {"joint_samples": 0, **REFINE}),
     Variant("cf-lstm", "cf-lstm"),
     Variant("cf-lstm + joint + refine", "cf-lstm", REFINE),
-    Variant("cf-lstm + joint + refine after 2 s", "cf-lstm", REFINE_AFTER_2S),
-    Variant("cf-lstm + joint + refine, samples too", "cf-lstm", REFINE_SAMPLES),
+    Variant("cf-lstm + joint + refine after 1 s", "cf-lstm", REFINE_AFTER_1S),
+    Variant("cf-lstm + joint + refine after 1 s, samples too", "cf-lstm", REFINE_SAMPLES),
     # Policies rolled out in the driving environment (docs/gail.md); packaged weights only.
     Variant("gail-gru", "gail-gru"),
     Variant("ps-gail", "ps-gail"),
