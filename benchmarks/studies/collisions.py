@@ -52,7 +52,7 @@ import torch
 
 from cftraj.bench.collisions_page import render, seed_table
 from cftraj.bench.tables import parse_table, write_table
-from cftraj.bench.unseen import weights_digest
+from cftraj.bench.unseen import JsonCache, weights_digest
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
@@ -162,10 +162,7 @@ def main() -> None:
         for model in ("cs-lstm", "cf-lstm"):
             if source != PACKAGED and not (Path(source) / model).is_dir():
                 raise SystemExit(f"{source}: no run folder {model}/ (see --help)")
-    cache = (
-        json.loads(args.cache.read_text()) if args.cache is not None and args.cache.is_file()
-        else {}
-    )  # fmt: skip
+    cache = JsonCache(args.cache)
     datasets = []
     for data_dir in args.data_dir:
         manifest_path = data_dir / "manifest.json"
@@ -180,11 +177,9 @@ def main() -> None:
                 predictor = load(variant, source)
                 key = cache_key(variant, predictor, manifest_sha) + f"|{args.part}"
                 t0 = time.perf_counter()
-                if key not in cache:
-                    cache[key] = averages(predictor, data_dir, args.part)
-                    if args.cache is not None:
-                        write_json_atomic(args.cache, cache)
-                rows[variant.label] = cache[key]
+                rows[variant.label] = cache.get(
+                    key, lambda p=predictor, d=data_dir: averages(p, d, args.part)
+                )
                 print(f"{data_dir} {source} {variant.label}: {rows[variant.label]} "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
             rows_by_source[source] = rows

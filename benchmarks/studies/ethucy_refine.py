@@ -40,7 +40,7 @@ import torch
 
 from cftraj.bench.ethucy_runs import trained_predictor
 from cftraj.bench.tables import Table
-from cftraj.bench.unseen import mean_std, publish
+from cftraj.bench.unseen import JsonCache, mean_std, publish
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import evaluate_splits
 from cftraj.io import write_json_atomic
@@ -72,14 +72,20 @@ def evaluate(args: argparse.Namespace, run: Path, variant: str, part: str) -> di
     return average_results(entries)["metrics"]
 
 
-def cache_key(args: argparse.Namespace, run: Path, variant: str, part: str) -> str:
-    """What an evaluation depends on: the five splits' weights, the variant, the part."""
+def run_digest(args: argparse.Namespace, run: Path) -> str:
+    """SHA-256 of the five splits' weights of one training seed's runs."""
     digest = hashlib.sha256()
-    if VARIANTS[variant] is not None:
-        for scene in get_dataset("ethucy").splits:
-            digest.update((run / args.model / scene / "model.safetensors").read_bytes())
+    for scene in get_dataset("ethucy").splits:
+        digest.update((run / args.model / scene / "model.safetensors").read_bytes())
+    return digest.hexdigest()
+
+
+def cache_key(args: argparse.Namespace, weights: str, variant: str, part: str) -> str:
+    """What an evaluation depends on: the five splits' weights (none for constant
+    velocity), the variant, the part and the data."""
     settings = json.dumps(VARIANTS[variant], sort_keys=True)
-    return f"{digest.hexdigest()}|{args.model}|{settings}|{part}|{args.data_dir.resolve()}"
+    weights = hashlib.sha256().hexdigest() if VARIANTS[variant] is None else weights
+    return f"{weights}|{args.model}|{settings}|{part}|{args.data_dir.resolve()}"
 
 
 def summary(m: dict) -> dict[str, float | None]:
@@ -146,20 +152,19 @@ def main() -> None:
         if not (run / args.model).is_dir():
             sys.exit(f"{run}: no {args.model}/ run folders (see --help)")
     torch.set_num_threads(args.threads)
-    cache = json.loads(args.cache.read_text()) if args.cache and args.cache.is_file() else {}
+    cache = JsonCache(args.cache)
     results: dict[str, dict[str, dict]] = {}
     chosen = []
     for run in args.runs:
         per = results.setdefault(str(run), {})
+        weights = run_digest(args, run)
         for variant in VARIANTS:
             for part in ("val", "test"):
                 t0 = time.perf_counter()
-                key = cache_key(args, run, variant, part)
-                if key not in cache:
-                    cache[key] = summary(evaluate(args, run, variant, part))
-                    if args.cache is not None:
-                        write_json_atomic(args.cache, cache)
-                per.setdefault(variant, {})[part] = cache[key]
+                per.setdefault(variant, {})[part] = cache.get(
+                    cache_key(args, weights, variant, part),
+                    lambda r=run, v=variant, p=part: summary(evaluate(args, r, v, p)),
+                )
                 print(f"{run} {variant} {part}: {per[variant][part]} "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
         bound = per["cv"]["val"]["ade"]

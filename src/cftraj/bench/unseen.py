@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,15 @@ from cftraj.evaluate import evaluate_splits
 from cftraj.io import write_json_atomic
 from cftraj.results import with_averages
 
-__all__ = ["SPLITS", "EvaluationCache", "mean_std", "publish", "ratio_cells", "weights_digest"]
+__all__ = [
+    "SPLITS",
+    "EvaluationCache",
+    "JsonCache",
+    "mean_std",
+    "publish",
+    "ratio_cells",
+    "weights_digest",
+]
 
 #: The synthetic benchmark's scenarios, in the order tables show them.
 SPLITS = ("highway", "local", "intersection", "aggressive")
@@ -46,8 +55,9 @@ def weights_digest(predictor: object) -> str:
     return digest.hexdigest()
 
 
-class EvaluationCache:
-    """Test-part evaluations on synthetic datasets, kept in ``path`` (None: in memory)."""
+class JsonCache:
+    """Results by key, kept in the JSON file ``path`` (None: in memory only) and written
+    after each new one, so that an interrupted study resumes where it stopped."""
 
     def __init__(self, path: Path | None = None) -> None:
         self.path = path
@@ -55,12 +65,25 @@ class EvaluationCache:
             json.loads(path.read_text()) if path is not None and path.is_file() else {}
         )
 
+    def get(self, key: str, compute: Callable[[], Any]) -> Any:
+        """The result kept under ``key``, computed (and kept) where there is none."""
+        if key not in self.entries:
+            self.entries[key] = compute()
+            if self.path is not None:
+                write_json_atomic(self.path, self.entries)
+        return self.entries[key]
+
+
+class EvaluationCache(JsonCache):
+    """Test-part evaluations on synthetic datasets, kept in ``path`` (None: in memory)."""
+
     def metrics(self, predictor: Any, data_dir: Path) -> dict[str, Any]:
         """``rmse5`` (average of the scenarios), each scenario's ``ade`` and, for a
         model that samples, its ``min_ade`` over its samples."""
         manifest = hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest()
         key = f"{manifest}|{getattr(predictor, 'name', '')}|{weights_digest(predictor)}"
-        if key not in self.entries:
+
+        def evaluate() -> dict[str, Any]:
             info = get_dataset("synthetic")
             entries = with_averages(evaluate_splits(predictor, info, data_dir, list(SPLITS)))
             by = {e["split"]: e["metrics"] for e in entries}
@@ -70,10 +93,10 @@ class EvaluationCache:
             }
             if all("min_ade" in by[s] for s in SPLITS):
                 got["min_ade"] = {s: by[s]["min_ade"] for s in SPLITS}
-            self.entries[key] = got
-            if self.path is not None:
-                write_json_atomic(self.path, self.entries)
-        return self.entries[key]
+            return got
+
+        result: dict[str, Any] = self.get(key, evaluate)
+        return result
 
 
 def ratio_cells(got: list[dict], cv: list[dict], ade: str = "ade") -> tuple[str, ...]:

@@ -100,7 +100,6 @@ def refine_apart(
     ok = present[..., None].expand(-1, -1, n_fut).clone()  # (B, A, F)
     ok[..., :keep_first] = False
     kw = overlap_geometry(batch, geometry)
-    boxes = (kw["length"], kw["width"], kw["heading0"]) if geometry.kind == "box" else None
     cov = batch.padded(covariances(gaussian.detach()))  # (B, A, F, 2, 2)
     scenes = batch.padded(start).transpose(1, 2).clone()  # (B, K, A, F, 2)
     for _ in range(steps):
@@ -117,7 +116,7 @@ def refine_apart(
         x = x.detach() - step * (max_move / longest.clamp_min(max_move))[:, None, None, None]
         scenes[wi, ki] = x
         # Done where nothing collides in the steps refined (one in the kept steps stays).
-        box = None if boxes is None else (boxes[0][wi], boxes[1][wi], boxes[2][wi])
+        box = (sub["length"], sub["width"], sub["heading0"]) if geometry.kind == "box" else None
         active[wi, ki] = scene_hits(x, ok[wi], geometry, box).any(-1)
         if not bool(active.any()):
             break
