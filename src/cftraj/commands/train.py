@@ -96,6 +96,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--devices", type=_devices, default=1, help="processes/devices (Lightning)")
     p.add_argument("--strategy", default="auto", help="e.g. ddp for several devices")
     p.add_argument("--num-nodes", type=int, default=1)
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="time the run's phases (data, forward, backward, optimiser, validation, "
+        "checkpointing...) into RUN/profile.json",
+    )
     p.set_defaults(func=run)
 
 
@@ -129,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
         strategy=args.strategy,
         num_nodes=args.num_nodes,
         progress=sys.stderr.isatty(),
+        profile=args.profile,
     )
     print(f"run folder: {out}")
     return 0

@@ -55,6 +55,8 @@ class TrainJob:
         teacher: the run folder of a teacher, for the models that read one.
         devices: where it trains.
         progress: whether to draw progress bars.
+        profile: whether to time the run's phases into ``profile.json``
+            (:mod:`cftraj.train.profile`; Lightning-trained models).
     """
 
     model: str
@@ -67,6 +69,7 @@ class TrainJob:
     teacher: Path | None = None
     devices: Devices = Devices()
     progress: bool = True
+    profile: bool = False
 
     def build(self, train_ws: WindowSet, val_ws: WindowSet) -> LearnedModel:
         """The model the job trains, on the context of its training windows, from its

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 import warnings
 from datetime import timedelta
 from pathlib import Path
@@ -54,6 +55,7 @@ class LightningTrainer:
         # Lightning's INFO lines (GPU/TPU availability, tips) drown the progress output.
         for name in ("lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
             logging.getLogger(name).setLevel(logging.WARNING)
+        started = time.perf_counter()
         tc = job.train
         pl.seed_everything(tc.seed, workers=True, verbose=False)
         dm = WindowDataModule(
@@ -68,14 +70,19 @@ class LightningTrainer:
         budget = step_budget(tc, train_ws.num_windows, job.devices.world_size())
         ckpt_dir = job.out / "checkpoints"
         lit, best, callbacks = _module_and_callbacks(model, tc, monitor, budget, ckpt_dir)
-        trainer = _trainer(job, callbacks, model.adversarial, budget)
+        profiler = _profiler() if job.profile else None
+        trainer = _trainer(job, callbacks, model.adversarial, budget, profiler)
         steps = step_budget(tc, train_ws.num_windows, trainer.world_size)
         if steps != budget:  # devices="auto" resolved to another world size
             lit.warmup_steps = min(tc.warmup_steps, steps // 10)
         lit.total_steps = tc.cosine_steps or steps
+        fit_start = time.perf_counter()
         _fit(trainer, lit, dm, ckpt_dir / "last.ckpt")
+        fit_end = time.perf_counter()
         if trainer.global_rank == 0:
             _export(job, trainer, best, lit, model, fingerprint(train_ws, val_ws))
+            if profiler is not None:
+                _write_profile(job.out, profiler, trainer, started, fit_start, fit_end)
         return job.out
 
 
@@ -133,9 +140,41 @@ def _module_and_callbacks(
     return lit, best, callbacks
 
 
-def _trainer(job: TrainJob, callbacks: list[Any], adversarial: bool, budget: int) -> Any:
+def _profiler() -> Any:
+    """Lightning's hook timer, for ``--profile`` (:mod:`cftraj.train.profile`)."""
+    from lightning.pytorch.profilers import SimpleProfiler
+
+    return SimpleProfiler(extended=True)
+
+
+def _write_profile(
+    out: Path, profiler: Any, trainer: Any, started: float, fit_start: float, fit_end: float
+) -> None:
+    """``out/profile.json``: where the run's time went, phase by phase."""
+    from cftraj.io import write_json_atomic
+    from cftraj.train.profile import profile_report
+
+    durations = dict(profiler.recorded_durations)
+    validations = sum(
+        len(ds) for name, ds in durations.items()
+        if name.startswith("[LightningModule]") and name.endswith(".on_validation_start")
+    )  # fmt: skip
+    report = profile_report(
+        durations,
+        setup_s=fit_start - started,
+        fit_s=fit_end - fit_start,
+        export_s=time.perf_counter() - fit_end,
+        steps=int(trainer.global_step),
+        validations=validations,
+    )
+    write_json_atomic(out / "profile.json", report)
+
+
+def _trainer(
+    job: TrainJob, callbacks: list[Any], adversarial: bool, budget: int, profiler: Any = None
+) -> Any:
     """Lightning's ``Trainer`` for ``job``: its budgets, validation interval, devices,
-    the callbacks, a CSV logger into ``logs/``."""
+    the callbacks, a CSV logger into ``logs/``, ``profiler`` where one is given."""
     import lightning.pytorch as pl
     from lightning.pytorch.loggers import CSVLogger
 
@@ -166,6 +205,7 @@ def _trainer(job: TrainJob, callbacks: list[Any], adversarial: bool, budget: int
         enable_model_summary=False,
         log_every_n_steps=10,
         num_sanity_val_steps=0,
+        profiler=profiler,
     )
 
 

@@ -61,8 +61,11 @@ def train(
     strategy: str = "auto",
     num_nodes: int = 1,
     progress: bool = True,
+    profile: bool = False,
 ) -> Path:
-    """Train ``model_name`` and return the run folder (:mod:`cftraj.train.folder`).
+    """Train ``model_name`` and return the run folder (:mod:`cftraj.train.folder`);
+    with ``profile``, the time of each phase of the run goes into its ``profile.json``
+    (:mod:`cftraj.train.profile`).
 
     The run folder is held for the run (:func:`cftraj.io.folder_lock`): a second
     ``train`` into it while the first runs is refused with a clear error.  The
@@ -78,7 +81,10 @@ def train(
         job = _job(model_name, info, split, Path(data_dir), out, config_file, overrides, teacher)
         if job is None:
             return out
-        return trainer_for(model_name).train(replace(job, devices=where, progress=progress))
+        trainer = trainer_for(model_name)
+        if profile and not isinstance(trainer, LightningTrainer):
+            raise CftrajError(f"--profile times Lightning runs; {model_name} is not one")
+        return trainer.train(replace(job, devices=where, progress=progress, profile=profile))
 
     if _launched_rank():
         return run()
