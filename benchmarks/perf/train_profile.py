@@ -21,29 +21,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
-import subprocess
 import sys
 from pathlib import Path
 
 from cftraj.bench.tables import Table, write_table
 from cftraj.bench.timing import cpu_model
-from cftraj.models.pretrained import pretrained_provenance
+from cftraj.bench.training import packaged_train_argv, run_train
 from cftraj.train.profile import PHASES
-
-
-def packaged_command(model: str, data: Path, run: Path, teacher: Path | None) -> list[str]:
-    """The packaged weights' training command, on ``data`` into ``run``."""
-    command = pretrained_provenance(model)["command"]
-    argv = shlex.split(command)
-    if argv[:2] != ["cftraj", "train"]:
-        raise SystemExit(f"{model}: its provenance command is not a cftraj train: {command}")
-    places = {"DATA": str(data), "RUN": str(run)}
-    if "TEACHER_RUN" in argv:
-        if teacher is None:
-            raise SystemExit(f"{model} trains with a teacher: give --teacher RUN")
-        places["TEACHER_RUN"] = str(teacher)
-    return [places.get(a, a) for a in argv[2:]]
 
 
 def profiled(args: argparse.Namespace, model: str) -> dict:
@@ -51,11 +35,9 @@ def profiled(args: argparse.Namespace, model: str) -> dict:
     where it is not there."""
     run = args.out / model
     if not (run / "profile.json").is_file():
-        argv = packaged_command(model, args.data_dir, run, args.teacher)
-        cmd = [sys.executable, "-m", "cftraj", "--threads", str(args.threads), "train",
-               *argv, "--profile"]  # fmt: skip
-        print("$ cftraj " + shlex.join(cmd[3:]), flush=True)
-        subprocess.run(cmd, check=True)
+        argv = packaged_train_argv(model, args.data_dir, run, args.teacher)
+        if run_train([*argv, "--profile"], args.threads).wait() != 0:
+            sys.exit(f"{model}: its training failed")
     return json.loads((run / "profile.json").read_text())
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from cftraj.bench.training import packaged_train_argv
 from cftraj.data.registry import DatasetInfo
 from cftraj.errors import CftrajError
 from cftraj.train.profile import PHASES, phases
@@ -92,12 +93,12 @@ def test_the_profile_script_runs_the_packaged_command() -> None:
     from tests._benchmarks import load_benchmark
 
     script = load_benchmark("train_profile")
-    argv = script.packaged_command("cs-lstm", Path("/d"), Path("/r"), None)
+    argv = packaged_train_argv("cs-lstm", Path("/d"), Path("/r"), None)
     assert argv[:7] == ["cs-lstm", "--dataset", "synthetic", "--data-dir", "/d", "--split", "all"]
     assert argv[argv.index("--out") + 1] == "/r" and "--set" in argv
-    with pytest.raises(SystemExit, match="--teacher"):
-        script.packaged_command("cf-lstm", Path("/d"), Path("/r"), None)
-    argv = script.packaged_command("cf-lstm", Path("/d"), Path("/r"), Path("/t"))
+    with pytest.raises(CftrajError, match="--teacher"):
+        packaged_train_argv("cf-lstm", Path("/d"), Path("/r"), None)
+    argv = packaged_train_argv("cf-lstm", Path("/d"), Path("/r"), Path("/t"))
     assert argv[argv.index("--teacher") + 1] == "/t"
     rep = {"wall_s": 10.0, "steps": 4, "validations": 1,
            "phases_s": {p: 10.0 / len(PHASES) for p in PHASES}}  # fmt: skip
