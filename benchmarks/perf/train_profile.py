@@ -24,9 +24,10 @@ import os
 import sys
 from pathlib import Path
 
-from cftraj.bench.tables import Table, write_table
+from cftraj.bench.tables import Table
 from cftraj.bench.timing import cpu_model
 from cftraj.bench.training import packaged_train_argv, run_train
+from cftraj.bench.unseen import publish
 from cftraj.train.profile import PHASES
 
 
@@ -81,11 +82,7 @@ def main() -> None:
     print(f"CPU: {cpu}; load average before: {os.getloadavg()[0]:.2f}", flush=True)
     reports = {m: profiled(args, m) for m in args.models.split(",")}
     print(f"load average after: {os.getloadavg()[0]:.2f}")
-    result = table(reports, cpu)
-    print(result.markdown())
-    print(f"\n(reproduce: {result.command})")
-    if args.table_out is not None:
-        write_table(args.table_out, result)
+    publish(table(reports, cpu), args.table_out)
 
 
 if __name__ == "__main__":

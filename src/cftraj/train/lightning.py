@@ -154,18 +154,12 @@ def _write_profile(
     from cftraj.io import write_json_atomic
     from cftraj.train.profile import profile_report
 
-    durations = dict(profiler.recorded_durations)
-    validations = sum(
-        len(ds) for name, ds in durations.items()
-        if name.startswith("[LightningModule]") and name.endswith(".on_validation_start")
-    )  # fmt: skip
     report = profile_report(
-        durations,
+        dict(profiler.recorded_durations),
         setup_s=fit_start - started,
         fit_s=fit_end - fit_start,
         export_s=time.perf_counter() - fit_end,
         steps=int(trainer.global_step),
-        validations=validations,
     )
     write_json_atomic(out / "profile.json", report)
 

@@ -102,10 +102,14 @@ def profile_report(
     fit_s: float,
     export_s: float,
     steps: int,
-    validations: int,
 ) -> dict[str, object]:
-    """``profile.json``'s content: the run's wall time, its steps and validations, the
-    seconds of each phase and every action's calls and seconds."""
+    """``profile.json``'s content: the run's wall time, its ``steps`` and its
+    validations (the module's ``on_validation_start`` calls), the seconds of each phase
+    and every action's calls and seconds."""
+    validations = sum(
+        len(ds) for name, ds in durations.items()
+        if name.startswith("[LightningModule]") and name.endswith(".on_validation_start")
+    )  # fmt: skip
     return {
         "wall_s": setup_s + fit_s + export_s,
         "steps": steps,
