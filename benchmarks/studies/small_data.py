@@ -34,6 +34,7 @@ import torch
 from cftraj.bench.tables import Table
 from cftraj.bench.unseen import SPLITS, EvaluationCache, publish, ratio_cells
 from cftraj.data.noise import TrackerNoise
+from cftraj.data.registry import get_dataset
 from cftraj.data.small_data import derive_small
 from cftraj.models import get_predictor, load_predictor
 
@@ -94,10 +95,17 @@ def main() -> None:
         rows.append((f"{model}, packaged (zero-shot)",
                      *one(cache.metrics(packaged, data), cv)))  # fmt: skip
     d = manifest["derived"]
+    info = get_dataset("synthetic")
+    parts = {part: info.load(data, "all", part) for part in ("train", "test")}
+    sizes = "; ".join(
+        f"{part}: {ws.num_windows:,} clips, {ws.num_focal:,} trajectories"
+        for part, ws in parts.items()
+    )
     about = (
         f"{d['clips']} clips of {Path(d['from']).name} (seed {manifest['seed']}), tracker "
         f"noise {noise.std:g} m over {noise.corr_time:g} s, subset and training seed "
-        f"{args.seed}; test part; constant velocity's RMSE at 5 s {cv[0]['rmse5']:.3f} m"
+        f"{args.seed} ({sizes}); test part; constant velocity's RMSE at 5 s "
+        f"{cv[0]['rmse5']:.3f} m"
     )
     command = (
         f"python benchmarks/studies/small_data.py --source {args.source.name} --out OUT "
