@@ -198,3 +198,38 @@ def test_refine_samples_separates_a_predictor_s_joint_samples() -> None:
     update(model, refine_steps=100, refine_samples=True)
     refined = model.predict(batch).samples
     assert refined is not None and not sample_collisions(batch, refined, DISCS).any()
+
+
+def test_refine_keep_leaves_a_scored_conflict_as_predicted(tmp_path: Path) -> None:
+    # The same head-on pair, its mean predictions colliding: refined apart without a
+    # scorer; left exactly as predicted by one that judges every conflict real.
+    from cftraj.models.components.conflicts import ConflictScorer
+
+    hist = np.stack(
+        [np.stack([np.arange(4) * 0.4 - 2.0, np.full(4, -0.05)], 1),
+         np.stack([2.0 - np.arange(4) * 0.4, np.full(4, 0.05)], 1)]
+    )  # fmt: skip
+    batch = batch_from_rows(hist, [2], n_fut=3)
+    model = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    model.eval()
+    mean = model.predict(batch).mean
+    assert sample_collisions(batch, mean[:, None], DISCS).all()
+    update(model, refine_steps=100)
+    assert not sample_collisions(batch, model.predict(batch).mean[:, None], DISCS).any()
+    scorer = ConflictScorer(hidden=2)
+    with torch.no_grad():
+        for param in scorer.parameters():
+            param.zero_()
+        scorer.net[2].bias.fill_(5.0)  # every conflict real
+    scorer.save(tmp_path / "scorer.safetensors")
+    update(model, refine_keep=str(tmp_path / "scorer.safetensors"), refine_keep_at=0.5)
+    torch.testing.assert_close(model.predict(batch).mean, mean)
+
+
+def test_refine_keep_is_checked_as_a_setting(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="refine_keep needs refine_steps > 0"):
+        SamplingConfig(refine_keep=str(tmp_path))
+    with pytest.raises(ValueError, match="no conflict scorer file .*missing"):
+        SamplingConfig(refine_steps=10, refine_keep=str(tmp_path / "missing"))
+    with pytest.raises(ValueError, match="refine_keep_at must be in"):
+        SamplingConfig(refine_keep_at=0.0)

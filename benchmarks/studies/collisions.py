@@ -21,7 +21,10 @@ part of the flagship contributes:
 * ``cf-lstm + joint + refine after 1 s, samples too``: that, and each of the 20 joint
   samples for best-of-K refined as well (``samples %``);
 * ``gail-gru``, ``ps-gail``: the packaged imitation policies, rolled out (for the
-  ``packaged`` source only).
+  ``packaged`` source only);
+* with ``--scorer FILE`` (a conflict scorer, ``benchmarks/studies/conflict_scorer.py``):
+  ``cf-lstm + joint + refine, scored conflicts kept``, the selection, then the
+  refinement, leaving the pairs the scorer gives at least ``--scorer-at`` as predicted.
 
 A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
 folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
@@ -50,14 +53,11 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import render, seed_table
+from cftraj.bench.collisions_page import averages, render, seed_table
 from cftraj.bench.tables import parse_table, write_table
 from cftraj.bench.unseen import JsonCache, weights_digest
-from cftraj.data.registry import get_dataset
-from cftraj.evaluate import evaluate_splits
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import get_predictor, load_predictor
-from cftraj.results import with_averages
 from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
@@ -111,29 +111,22 @@ def load(variant: Variant, source: str) -> object:
     return predictor
 
 
+def scored(path: Path, at: float) -> Variant:
+    """The selection, then the refinement sparing the conflicts the scorer at ``path``
+    judges real (probability at least ``at``)."""
+    keep = {"refine_keep": str(path), "refine_keep_at": at}
+    return Variant("cf-lstm + joint + refine, scored conflicts kept", "cf-lstm", {**REFINE, **keep})
+
+
 def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
-    """What an evaluation depends on: the data, the variant's settings and the weights."""
-    settings = json.dumps(variant.overrides, sort_keys=True)
+    """What an evaluation depends on: the data, the variant's settings and the weights
+    (a conflict scorer's by its file's digest, not its path)."""
+    overrides = dict(variant.overrides)
+    if overrides.get("refine_keep"):
+        digest = hashlib.sha256(Path(str(overrides["refine_keep"])).read_bytes()).hexdigest()
+        overrides["refine_keep"] = digest[:16]
+    settings = json.dumps(overrides, sort_keys=True)
     return f"{manifest_sha}|{variant.model}|{settings}|{weights_digest(predictor)}"
-
-
-def averages(predictor: object, data_dir: Path, part: str = "test") -> dict[str, float]:
-    info = get_dataset("synthetic")
-    entries = evaluate_splits(predictor, info, data_dir, list(info.splits), part=part)
-    ade = {e["split"]: e["metrics"]["ade"] for e in entries}
-    m = next(e for e in with_averages(entries) if e["split"] == "average")["metrics"]
-    samples = m.get("collision_rate_samples", {}).get("pred_pred")
-    return {
-        "pred_pred": 100 * m["collision_rate"]["pred_pred"],
-        "pred_gt": 100 * m["collision_rate"]["pred_gt"],
-        "gt": 100 * m["collision_rate"]["gt"],
-        "recall": m["collision_recall"]["pred_pred"] or 0.0,
-        "false": 100 * m["collision_false_rate"]["pred_pred"],
-        "samples": float("nan") if samples is None else 100 * samples,
-        "ade": m["ade"],
-        "ade_by_split": ade,  # type: ignore[dict-item]
-        "rmse5": m["rmse"]["5.0"],
-    }
 
 
 def main() -> None:
@@ -154,6 +147,18 @@ def main() -> None:
         help="table file (docs/results/tables/...) of the first source's mean ± std over "
         "the datasets",
     )
+    ap.add_argument(
+        "--scorer",
+        type=Path,
+        default=None,
+        help="a conflict scorer file: adds the variant that keeps its conflicts",
+    )
+    ap.add_argument(
+        "--scorer-at",
+        type=float,
+        default=0.4,
+        help="the scorer's probability from which a conflict is kept (0.4)",
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--part", choices=("test", "val"), default="test")
     args = ap.parse_args()
@@ -162,6 +167,11 @@ def main() -> None:
         for model in ("cs-lstm", "cf-lstm"):
             if source != PACKAGED and not (Path(source) / model).is_dir():
                 raise SystemExit(f"{source}: no run folder {model}/ (see --help)")
+    variants = list(VARIANTS)
+    if args.scorer is not None:
+        if not args.scorer.is_file():
+            raise SystemExit(f"{args.scorer}: no such conflict scorer file")
+        variants.insert(len(VARIANTS) - len(PACKAGED_ONLY), scored(args.scorer, args.scorer_at))
     cache = JsonCache(args.cache)
     datasets = []
     for data_dir in args.data_dir:
@@ -171,7 +181,7 @@ def main() -> None:
         rows_by_source = {}
         for source in args.runs:
             rows = {}
-            for variant in VARIANTS:
+            for variant in variants:
                 if source != PACKAGED and variant.model in PACKAGED_ONLY:
                     continue
                 predictor = load(variant, source)
@@ -194,6 +204,8 @@ def main() -> None:
     command = "python benchmarks/studies/collisions.py " + " ".join(
         ["--data-dir", *(d.name for d in args.data_dir), "--runs", *args.runs, "--part",
          args.part]
+        + ([] if args.scorer is None else ["--scorer", args.scorer.name, "--scorer-at",
+                                           str(args.scorer_at)])
     )  # fmt: skip
     results = {"part": args.part, "runs": args.runs, "datasets": datasets, "command": command}
     text = render(results)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal, Protocol, get_args
 
 __all__ = [
@@ -102,6 +103,11 @@ class SamplingConfig:
         refine_samples: the samples (for best-of-K metrics) refined too, each joint
             sample of a window (sample ``k`` of every agent) as one scene, in the
             metric of the Gaussians they are drawn from.
+        refine_keep: a conflict scorer's file
+            (:class:`~cftraj.models.components.conflicts.ConflictScorer`): the rows of a
+            colliding pair it judges a real conflict are left as predicted by the
+            refinement ("": none).
+        refine_keep_at: the scorer's probability from which a conflict is kept.
     """
 
     samples: int = 0
@@ -119,6 +125,8 @@ class SamplingConfig:
     refine_after: float = 0.0
     refine_move: float = 0.1
     refine_samples: bool = False
+    refine_keep: str = ""
+    refine_keep_at: float = 0.5
 
     def __post_init__(self) -> None:
         if not (0 <= self.samples <= MAX_SAMPLES and 0 <= self.joint_samples <= MAX_SAMPLES):
@@ -136,6 +144,12 @@ class SamplingConfig:
             raise ValueError(f"refine_move must be > 0 metres, got {self.refine_move}")
         if self.refine_samples and self.refine_steps == 0:
             raise ValueError("refine_samples needs refine_steps > 0 (the refinement's budget)")
+        if self.refine_keep and self.refine_steps == 0:
+            raise ValueError("refine_keep needs refine_steps > 0 (the refinement it spares)")
+        if self.refine_keep and not Path(self.refine_keep).is_file():
+            raise ValueError(f"refine_keep: no conflict scorer file {self.refine_keep}")
+        if not 0 < self.refine_keep_at <= 1:
+            raise ValueError(f"refine_keep_at must be in (0, 1], got {self.refine_keep_at}")
         if not self.refine_after >= 0:
             raise ValueError(f"refine_after must be >= 0 seconds, got {self.refine_after}")
         for name, choices in (

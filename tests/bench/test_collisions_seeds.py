@@ -49,3 +49,15 @@ def test_cache_key_follows_the_weights_and_the_settings() -> None:
     assert key != collisions.cache_key(plain, a, "other data")
     b.load_state_dict(a.state_dict())
     assert key == collisions.cache_key(plain, b, "m")
+
+
+def test_a_scored_variants_key_follows_the_scorer_file_not_its_path(tmp_path) -> None:
+    a = torch.nn.Linear(2, 2)
+    first, second = tmp_path / "a.safetensors", tmp_path / "b.safetensors"
+    first.write_bytes(b"scorer one")
+    second.write_bytes(b"scorer one")
+    key = collisions.cache_key(collisions.scored(first, 0.4), a, "m")
+    assert key == collisions.cache_key(collisions.scored(second, 0.4), a, "m")
+    assert key != collisions.cache_key(collisions.scored(first, 0.3), a, "m")
+    second.write_bytes(b"scorer two")
+    assert key != collisions.cache_key(collisions.scored(second, 0.4), a, "m")

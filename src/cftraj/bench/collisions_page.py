@@ -8,6 +8,7 @@ rendered as markdown, one table per dataset and weights, then the means over the
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -102,3 +103,29 @@ def render(results: dict) -> str:
             )
     parts.append(f"Reproduce: `{results['command']}`")
     return "\n\n".join(parts) + "\n"
+
+
+def averages(predictor: object, data_dir: Path, part: str = "test") -> dict[str, float]:
+    """One row of the study's tables: ``predictor`` on every split of the synthetic
+    dataset at ``data_dir``'s ``part``, the average entry's collision rates (per cent),
+    recall, false collisions, samples' rate, ADE (and each split's) and RMSE at 5 s."""
+    from cftraj.data.registry import get_dataset
+    from cftraj.evaluate import evaluate_splits
+    from cftraj.results import with_averages
+
+    info = get_dataset("synthetic")
+    entries = evaluate_splits(predictor, info, data_dir, list(info.splits), part=part)
+    ade = {e["split"]: e["metrics"]["ade"] for e in entries}
+    m = next(e for e in with_averages(entries) if e["split"] == "average")["metrics"]
+    samples = m.get("collision_rate_samples", {}).get("pred_pred")
+    return {
+        "pred_pred": 100 * m["collision_rate"]["pred_pred"],
+        "pred_gt": 100 * m["collision_rate"]["pred_gt"],
+        "gt": 100 * m["collision_rate"]["gt"],
+        "recall": m["collision_recall"]["pred_pred"] or 0.0,
+        "false": 100 * m["collision_false_rate"]["pred_pred"],
+        "samples": float("nan") if samples is None else 100 * samples,
+        "ade": m["ade"],
+        "ade_by_split": ade,  # type: ignore[dict-item]
+        "rmse5": m["rmse"]["5.0"],
+    }

@@ -27,6 +27,7 @@ from cftraj.metrics.nll import masked_mean_nll
 from cftraj.models.base import register_model
 from cftraj.models.components import (
     AugmentConfig,
+    ConflictScorer,
     FrameConfig,
     FramedModel,
     GridPairs,
@@ -39,6 +40,7 @@ from cftraj.models.components import (
     choose_joint,
     coherent_samples,
     grid_pairs,
+    kept_rows,
     last_heading,
     last_position,
     nce_locations,
@@ -167,6 +169,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
     def __init__(self, config: SocialLSTMConfig, context: ModelContext) -> None:
         super().__init__(config, context)
         self.grid = config.grid or context.grid or GridSpec.metric(13, 3, 4.6)
+        self._scorer: tuple[str, ConflictScorer] | None = None  # refine_keep's, loaded once
         self.encoder = HistoryEncoder(3, config.embed_dim, config.hidden_dim)
         self.pool = occupied_variant(
             build_pooling(config.pooling, config.hidden_dim, self.grid, **self.pool_options())
@@ -348,9 +351,23 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         sampling config's ``refine_*``; :func:`~cftraj.models.components.refine_apart`)."""
         assert out.gaussian is not None
         geometry = self.collision_geometry("refinement")
-        mean = refine_apart(batch, out.gaussian, geometry, **self.refine_settings())
+        kept = self.kept_conflicts(batch, out.gaussian[..., :2], geometry)
+        mean = refine_apart(batch, out.gaussian, geometry, kept=kept, **self.refine_settings())
         gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
         return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
+
+    def kept_conflicts(
+        self, batch: SceneBatch, mean: Tensor, geometry: CollisionGeometry
+    ) -> Tensor | None:
+        """``(N,)`` bool, the rows of the colliding pairs of ``mean`` that the sampling
+        config's ``refine_keep`` scorer judges real (None without one)."""
+        sc = self.sampling
+        if not sc.refine_keep:
+            return None
+        if self._scorer is None or self._scorer[0] != sc.refine_keep:
+            self._scorer = (sc.refine_keep, ConflictScorer.load(sc.refine_keep))
+        scorer = self._scorer[1].to(mean.device)
+        return kept_rows(batch, mean.detach(), geometry, scorer, sc.refine_keep_at)
 
     def select_joint(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
         """The window's joint sample with the best likelihood less the collision cost

@@ -2,6 +2,7 @@
 pooling, decoder, augmentation."""
 
 from cftraj.models.components.augment import AugmentConfig, augment_batch, augmented_forward
+from cftraj.models.components.conflicts import ConflictScorer, kept_rows
 from cftraj.models.components.decoder import (
     RHO_SCALE,
     SIGMA_FLOOR,
@@ -102,6 +103,8 @@ __all__ = [
     "occupied_variant",
     "polar_samples",
     "refine_apart",
+    "ConflictScorer",
+    "kept_rows",
     "overlap_geometry",
     "covariances",
     "relative_history",

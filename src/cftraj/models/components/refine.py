@@ -15,10 +15,11 @@ in the Mahalanobis metric of the prediction, stopped for a window as soon as non
 agents collides in the steps refined (the metric's own check), so each future moves
 about as little as the overlap needs.  The first ``keep_first`` steps are not refined:
 an overlap that near is what the history already commits the agents to (a collision
-under way is kept, not explained away).  A window keeps its refinement only where fewer
-of its agents collide over the whole horizon than with its means, so refinement never
-adds a collision.  Joint samples are refined the same way, each window's sample ``k``
-as a scene of its own.
+under way is kept, not explained away), and so are the rows a conflict scorer judges
+to be in a real conflict (``kept``, :mod:`cftraj.models.components.conflicts`).  A
+window keeps its refinement only where fewer of its agents collide over the whole
+horizon than with its means, so refinement never adds a collision.  Joint samples are
+refined the same way, each window's sample ``k`` as a scene of its own.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ def refine_apart(
     temperature: float = 0.02,
     keep_first: int = 0,
     max_move: float = 0.1,
+    kept: Tensor | None = None,
 ) -> Tensor:
     """``(N, F, 2)`` the means of ``gaussian`` ``(N, F, 5)`` (every row of ``batch``,
     metres) refined apart as the module docstring says; with ``candidates``
@@ -86,6 +88,8 @@ def refine_apart(
         margin, temperature: the overlap's clearance and softness, metres.
         keep_first: future steps left as predicted.
         max_move: the most a step moves a point, metres.
+        kept: ``(N,)`` bool, rows left as predicted and out of the overlap (a conflict
+            judged real, :func:`~cftraj.models.components.conflicts.kept_rows`).
     """
     single = candidates is None
     start = gaussian[..., :2].detach()[:, None] if candidates is None else candidates.detach()
@@ -99,6 +103,8 @@ def refine_apart(
     present = batch.padded(torch.ones(batch.num_rows, dtype=torch.bool, device=start.device), False)
     ok = present[..., None].expand(-1, -1, n_fut).clone()  # (B, A, F)
     ok[..., :keep_first] = False
+    if kept is not None:
+        ok &= ~batch.padded(kept.to(start.device), True)[..., None]
     kw = overlap_geometry(batch, geometry)
     cov = batch.padded(covariances(gaussian.detach()))  # (B, A, F, 2, 2)
     scenes = batch.padded(start).transpose(1, 2).clone()  # (B, K, A, F, 2)

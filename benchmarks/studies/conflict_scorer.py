@@ -1,0 +1,172 @@
+"""Fit the conflict scorer that tells the refinement which predicted collisions are real.
+
+    python benchmarks/studies/conflict_scorer.py --data-dir syn_s0 [syn_s1 ...] \
+        --out conflicts.safetensors [--model cf-lstm] [--part train] [--force]
+
+Predicts every window of each dataset's ``--part`` (the training part by default) with
+the packaged ``--model`` as it is packaged (the flagship: with its joint selection),
+gathers every pair of one window whose predicted futures collide with each other
+(:func:`cftraj.models.components.conflicts.colliding_pairs`), labels it by whether the
+pair's true futures collide, and fits a
+:class:`~cftraj.models.components.conflicts.ConflictScorer` to those pairs.  Prints the
+pairs and true conflicts of each dataset and, on the training pairs, how many true
+conflicts and pairs the scorer keeps at each threshold, and writes the scorer to
+``--out`` (an existing file only with ``--force``).  Use it with
+``cftraj evaluate ... --sample refine_steps=1000 --sample refine_keep=FILE
+--sample refine_keep_at=P``.
+
+With ``--val-dir``, the thresholds ``--at`` are then compared on those datasets'
+validation parts: constant velocity, CS-LSTM, the packaged flagship, the flagship with
+the refinement after its first second (docs/collisions.md) and with the refinement
+keeping the conflicts the scorer gives at least each threshold, as mean ± std over the
+datasets (``cftraj.bench.collisions_page.seed_table``; ``--table-out`` writes it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+from cftraj.bench.collisions_page import averages, seed_table
+from cftraj.bench.tables import parse_table, write_table
+from cftraj.config import parse_overrides
+from cftraj.data.registry import get_dataset
+from cftraj.evaluate import iter_batches, set_sample_fields
+from cftraj.io import atomic_path
+from cftraj.models import get_predictor
+from cftraj.models.components.conflicts import (
+    colliding_pairs,
+    fit_scorer,
+    pair_features,
+    pair_labels,
+)
+from cftraj.progress import progress_bar
+
+THRESHOLDS = (0.5, 0.3, 0.2, 0.1, 0.05)
+#: The flagship's refinement (benchmarks/studies/collisions.py's REFINE).
+REFINE = {"refine_steps": 1000, "refine_weight": 1.0}
+
+
+def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]:
+    """Per validation dataset, the rows of :func:`seed_table`, labelled by variant."""
+    variants = [
+        ("cv", "cv", {}),
+        ("cs-lstm", "cs-lstm", {}),
+        ("cf-lstm", "cf-lstm", {}),
+        ("cf-lstm + joint + refine after 1 s", "cf-lstm", {**REFINE, "refine_after": 1.0}),
+    ] + [
+        (f"cf-lstm + joint + refine, conflicts p ≥ {t} kept", "cf-lstm",
+         {**REFINE, "refine_keep": str(scorer_file), "refine_keep_at": t})
+        for t in at
+    ]  # fmt: skip
+    per_dir = []
+    for data_dir in dirs:
+        rows = {}
+        for label, model, settings in variants:
+            predictor = get_predictor(model, pretrained=model != "cv")
+            set_sample_fields(predictor, settings)
+            rows[label] = averages(predictor, data_dir, "val")
+            r = rows[label]
+            print(f"{data_dir.name} {label}: pred-pred {r['pred_pred']:.2f} % (truth "
+                  f"{r['gt']:.2f} %), recall {r['recall']:.2f}", flush=True)  # fmt: skip
+        per_dir.append(rows)
+    return per_dir
+
+
+def gather(predictor, data_dir: Path, part: str, batch_size: int):
+    """Features ``(P, D)`` and labels ``(P,)`` of the colliding pairs of one dataset."""
+    info = get_dataset("synthetic")
+    geometry = info.collision
+    xs, ys = [], []
+    for split in info.splits:
+        ws = info.load(data_dir, split, part)
+        with progress_bar(f"{data_dir.name} {split}", ws.num_windows) as advance:
+            for batch in iter_batches(ws, batch_size):
+                with torch.no_grad():
+                    mean = predictor.predict(batch).mean
+                pi, pj, first = colliding_pairs(batch, mean, geometry)
+                xs.append(pair_features(batch, pi, pj, first, geometry))
+                ys.append(pair_labels(batch, pi, pj, geometry))
+                advance(batch.num_windows)
+    return torch.cat(xs), torch.cat(ys)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data-dir", nargs="+", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True, help="the scorer's safetensors file")
+    ap.add_argument("--model", default="cf-lstm", help="packaged model whose futures it scores")
+    ap.add_argument(
+        "--sample",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a sampling setting of the model changed (as cftraj evaluate's)",
+    )
+    ap.add_argument("--part", default="train", choices=("train", "val", "test"))
+    ap.add_argument("--batch-size", type=int, default=128)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--force", action="store_true", help="replace an existing --out")
+    ap.add_argument(
+        "--val-dir",
+        nargs="*",
+        type=Path,
+        default=[],
+        help="datasets whose validation parts compare the thresholds --at",
+    )
+    ap.add_argument("--at", nargs="+", type=float, default=[0.2, 0.3, 0.4, 0.5])
+    ap.add_argument("--table-out", type=Path, default=None, help="the comparison's table")
+    args = ap.parse_args()
+    if args.out.exists() and not args.force:
+        raise SystemExit(f"{args.out} exists; pass --force to replace it")
+    torch.set_num_threads(args.threads)
+    predictor = get_predictor(args.model, pretrained=True)
+    set_sample_fields(predictor, parse_overrides(args.sample))
+    xs, ys = [], []
+    for data_dir in args.data_dir:
+        if not (data_dir / "manifest.json").is_file():
+            raise SystemExit(f"{data_dir}: not a cftraj simulate folder (no manifest.json)")
+        x, y = gather(predictor, data_dir, args.part, args.batch_size)
+        print(f"{data_dir}: {len(y):,} colliding pairs, {int(y.sum()):,} of them truly "
+              "colliding", flush=True)  # fmt: skip
+        xs.append(x)
+        ys.append(y)
+    x, y = torch.cat(xs), torch.cat(ys)
+    scorer = fit_scorer(x, y, seed=args.seed)
+    with torch.no_grad():
+        p = scorer(x.float())
+    print(f"fitted on {len(y):,} pairs, {int(y.sum()):,} truly colliding")
+    print("| threshold | pairs kept | true conflicts kept |\n|---:|---:|---:|")
+    for t in THRESHOLDS:
+        kept = p >= t
+        print(f"| {t} | {int(kept.sum()):,} | {int((kept & y).sum()):,} of {int(y.sum()):,} |")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(args.out) as tmp:
+        scorer.save(tmp)
+    print(f"wrote {args.out}")
+    command = " ".join(
+        ["python benchmarks/studies/conflict_scorer.py --data-dir",
+         *(d.name for d in args.data_dir), "--out", args.out.name]
+        + (["--val-dir", *(d.name for d in args.val_dir), "--at", *map(str, args.at)]
+           if args.val_dir else [])
+    )  # fmt: skip
+    if args.val_dir:
+        table = seed_table(validate(args.out, args.val_dir, args.at))
+        print(table)
+        if args.table_out is not None:
+            seeds = ", ".join(
+                str(json.loads((d / "manifest.json").read_text())["seed"]) for d in args.val_dir
+            )
+            about = f"mean ± std over the validation parts of seeds {seeds}, packaged weights"
+            parsed = parse_table(table.splitlines())
+            write_table(args.table_out, replace(parsed, about=about, command=command))
+    print("$ " + command)
+
+
+if __name__ == "__main__":
+    main()
