@@ -38,9 +38,10 @@ def _scene(last, step, counts, n_fut=6):
     batch = batch_from_rows(hist, counts, n_fut=n_fut)
     vel = torch.as_tensor(step_a / 0.4, dtype=torch.float32)[:, None].expand(-1, 2, -1)
     k = torch.arange(1, n_fut + 1, dtype=torch.float32)[None, :, None]
-    mean = torch.as_tensor(last_a, dtype=torch.float32)[:, None] + k * torch.as_tensor(
-        step_a, dtype=torch.float32
-    )[:, None]
+    mean = (
+        torch.as_tensor(last_a, dtype=torch.float32)[:, None]
+        + k * torch.as_tensor(step_a, dtype=torch.float32)[:, None]
+    )
     batch = dataclasses.replace(batch, hist_vel=vel.contiguous(), fut=mean.clone())
     sigma = 0.2 + 0.1 * k.expand(len(last), n_fut, 2)
     gaussian = torch.cat([mean, sigma, torch.zeros(len(last), n_fut, 1)], dim=-1)
