@@ -97,7 +97,8 @@ def read_ethucy_file(path: str | Path) -> Scene:
 _EXPECTED = "expected 4 (frame_id pedestrian_id x y, separated by tabs or spaces)"
 
 
-def _check_root(data_dir: Path) -> None:
+def check_root(data_dir: Path) -> None:
+    """Refuse ``data_dir`` unless it holds ``all_data/``, ``train/`` and ``val/``."""
     missing = [d for d in ("all_data", "train", "val") if not (data_dir / d).is_dir()]
     if missing:
         raise DataError(
@@ -113,7 +114,7 @@ def split_files(data_dir: str | Path, scene: str, part: str) -> list[Path]:
         raise DataError(f"unknown ETH/UCY scene {scene!r}; choose from {', '.join(SCENES)}")
     if part not in PARTS:
         raise DataError(f"unknown split part {part!r}; choose from {', '.join(PARTS)}")
-    _check_root(data_dir)
+    check_root(data_dir)
     test = SCENES[scene]
     if part == "test":
         files = [data_dir / "all_data" / f"{name}.txt" for name in test]

@@ -9,6 +9,11 @@ validation and test clips, and no vehicle moves between parts), every position a
 velocity jittered by :class:`~cftraj.data.noise.TrackerNoise`.  The result is an
 ordinary synthetic dataset folder that ``cftraj train`` and ``cftraj evaluate`` read
 as they read the source; its manifest's ``derived`` says what it was made from and how.
+
+:func:`slice_ethucy` does the same for real recordings: an ETH/UCY folder whose
+training and validation files keep only the first fraction of each recording's time (a
+shorter recording of the same places), the test recordings whole, so the standard
+leave-one-out evaluation is unchanged.
 """
 
 from __future__ import annotations
@@ -28,7 +33,10 @@ from cftraj.data.synthetic_format import DT, MANIFEST, dataset_stats, read_manif
 from cftraj.errors import CftrajError
 from cftraj.io import write_json_atomic
 
-__all__ = ["choose_clips", "derive_small"]
+__all__ = ["SLICE_FILE", "choose_clips", "derive_small", "slice_ethucy"]
+
+#: What :func:`slice_ethucy` wrote, in its output folder.
+SLICE_FILE = "slice.json"
 
 
 def choose_clips(clips: list[dict[str, Any]], n: int, seed: int) -> list[dict[str, Any]]:
@@ -113,3 +121,50 @@ def derive_small(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return derived
+
+
+def slice_ethucy(source: str | Path, out: str | Path, fraction: float) -> dict[str, Any]:
+    """Write to ``out`` (a new folder) the ETH/UCY copy at ``source`` with every file
+    of its ``train/`` and ``val/`` cut to the first ``fraction`` of its frame span, the
+    ``all_data/`` recordings (the test scenes) copied whole; return what was kept per
+    file (also written to ``out/slice.json``).  Lines are kept as they are.
+
+    Raises:
+        CftrajError: ``fraction`` not in (0, 1], or ``out`` exists already.
+        DataError: ``source`` is not an ETH/UCY folder, or one of its files is not a
+            ``frame ped x y`` file (naming the file and the line).
+    """
+    from cftraj.data.ethucy import check_root, read_ethucy_file
+    from cftraj.data.table import read_text_csv
+
+    source, out = Path(source), Path(out)
+    if not 0 < fraction <= 1:
+        raise CftrajError(f"fraction must be in (0, 1], got {fraction}")
+    check_root(source)
+    if out.exists():
+        raise CftrajError(f"{out}: exists already; the slice is written to a new folder")
+    tmp = out.with_name(out.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    files: dict[str, dict[str, int]] = {}
+    try:
+        for part in ("all_data", "train", "val"):
+            (tmp / part).mkdir(parents=True)
+            for path in sorted((source / part).glob("*.txt")):
+                read_ethucy_file(path)  # refuses a bad file by name and line
+                cells = read_text_csv(path, sep=r"\s+", header=None, dtype=str,
+                                      keep_default_na=False, engine="c")  # fmt: skip
+                kept = np.ones(len(cells), dtype=bool)
+                if part != "all_data":
+                    frame = cells[0].astype(np.float64).to_numpy()
+                    first, last = float(frame.min()), float(frame.max())
+                    kept = frame <= first + fraction * (last - first)
+                cells[kept].to_csv(tmp / part / path.name, sep="\t", header=False, index=False)
+                files[f"{part}/{path.name}"] = {"lines": len(cells), "kept": int(kept.sum())}
+        info = {"from": str(source), "fraction": fraction, "files": files}
+        write_json_atomic(tmp / SLICE_FILE, info)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return info
