@@ -69,9 +69,20 @@ def train_teacher(scene: str, args: argparse.Namespace) -> tuple[Path, float]:
 def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict:
     run = args.out / model / scene
     run.mkdir(parents=True, exist_ok=True)
-    result = run / "eval.json"
+    # Beside the run folder: evaluate refuses to write into the folder it reads.
+    result = args.out / model / f"{scene}.eval.json"
+    if not result.is_file() and (run / "eval.json").is_file():  # a layout of before
+        result = run / "eval.json"
     log = run / "bench.log"
     timing = {"train_s": 0.0, "eval_s": 0.0}
+    # A finished training run (its weights exported, run.json written) is kept.
+    finished = run / "run.json"
+    trained = (run / "model.safetensors").is_file() and finished.is_file()
+    if trained:
+        seconds = json.loads(finished.read_text()).get("train_seconds", 0.0)
+        timing = {**timing, "train_s": seconds}
+        if (run / "timing.json").is_file():
+            timing = json.loads((run / "timing.json").read_text())
     if not result.is_file():
         cmd = [sys.executable, "-m", "cftraj.cli", "train", model, "--dataset", "ethucy",
                "--data-dir", str(args.data_dir), "--split", scene, "--out", str(run),
@@ -88,9 +99,11 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
             cmd += ["--set", f"train.limit_train_batches={args.limit_train_batches}"]
         for item in args.set:
             cmd += ["--set", item]
-        rc, timing["train_s"] = _run(cmd, log, args.threads)
-        if rc != 0:
-            return {"model": model, "scene": scene, "error": f"train exit {rc}, see {log}"}
+        if not trained:
+            rc, timing["train_s"] = _run(cmd, log, args.threads)
+            if rc != 0:
+                return {"model": model, "scene": scene, "error": f"train exit {rc}, see {log}"}
+            write_json_atomic(run / "timing.json", timing)
         cmd = [sys.executable, "-m", "cftraj.cli", "evaluate", "--checkpoint", str(run),
                "--dataset", "ethucy", "--data-dir", str(args.data_dir), "--split", scene,
                "--out", str(result)]  # fmt: skip

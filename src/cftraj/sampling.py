@@ -105,8 +105,9 @@ class SamplingConfig:
             metric of the Gaussians they are drawn from.
         refine_keep: a conflict scorer's file
             (:class:`~cftraj.models.components.conflicts.ConflictScorer`): the rows of a
-            colliding pair it judges a real conflict are left as predicted by the
-            refinement ("": none).
+            colliding pair of the means it judges a real conflict are left as
+            predicted by the refinement, in the means and in every refined joint sample
+            ("": none).
         refine_keep_at: the scorer's probability from which a conflict is kept.
     """
 

@@ -293,8 +293,12 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         around = out.gaussian  # what the samples are drawn from
         if sc.joint_samples > 0:
             out = self.select_joint(batch, out)
+        kept = None  # the rows of the conflicts judged real, left as predicted
         if sc.refine_steps > 0:
-            out = self.refine_scene(batch, out)
+            assert out.gaussian is not None
+            geometry = self.collision_geometry("refinement")
+            kept = self.kept_conflicts(batch, out.gaussian[..., :2], geometry)
+            out = self.refine_scene(batch, out, kept)
         if sc.samples > 0 and out.samples is None and out.gaussian is not None:
             around = (network if sc.mean == "network" else out).gaussian
             assert around is not None
@@ -302,7 +306,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         if sc.refine_samples and out.samples is not None and around is not None:
             samples = refine_apart(
                 batch, around, self.collision_geometry("refinement"),
-                candidates=out.samples, **self.refine_settings(),
+                candidates=out.samples, kept=kept, **self.refine_settings(),
             )  # fmt: skip
             out = ModelOutput(out.mean, out.gaussian, samples, out.aux)
         return out
@@ -346,12 +350,14 @@ class SocialLSTM(FramedModel, LearnedPredictor):
             samples, _ = coherent_samples(gaussian, sc.samples, gen, headings=headings, **kw)
         return samples
 
-    def refine_scene(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
-        """The means moved apart where the agents overlap, the spreads kept (the
-        sampling config's ``refine_*``; :func:`~cftraj.models.components.refine_apart`)."""
+    def refine_scene(
+        self, batch: SceneBatch, out: ModelOutput, kept: Tensor | None = None
+    ) -> ModelOutput:
+        """The means moved apart where the agents overlap, the spreads kept, the rows
+        ``kept`` left as predicted (the sampling config's ``refine_*``;
+        :func:`~cftraj.models.components.refine_apart`)."""
         assert out.gaussian is not None
         geometry = self.collision_geometry("refinement")
-        kept = self.kept_conflicts(batch, out.gaussian[..., :2], geometry)
         mean = refine_apart(batch, out.gaussian, geometry, kept=kept, **self.refine_settings())
         gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
         return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)

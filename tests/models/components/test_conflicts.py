@@ -158,3 +158,16 @@ def test_refinement_leaves_a_kept_conflict_and_separates_the_others() -> None:
     assert torch.equal(refined[:2], mean[:2])  # left exactly as predicted
     after = batch_collisions(batch, refined, DISCS)["pred_pred"]
     assert after.tolist() == [True, True, False, False]
+
+
+def test_the_joint_samples_keep_the_same_conflicts() -> None:
+    last = [(0.0, -0.1), (6.0, 0.1), (0.0, 30.0), (6.0, 30.2)]
+    step = [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0), (-1.0, 0.0)]
+    batch, g = _scene(last, step, [4])
+    samples = torch.stack([g[..., :2], g[..., :2] + 0.05], dim=1)  # (N, 2, F, 2)
+    kept = torch.tensor([True, True, False, False])
+    refined = refine_apart(batch, g, DISCS, steps=40, candidates=samples, kept=kept)
+    assert torch.equal(refined[:2], samples[:2])
+    for k in range(2):
+        after = batch_collisions(batch, refined[:, k], DISCS)["pred_pred"]
+        assert after.tolist() == [True, True, False, False]
