@@ -131,6 +131,15 @@ def test_files_that_are_not_scorers_are_refused_by_name(tmp_path) -> None:
     save_file({"w": torch.zeros(2)}, str(other))
     with pytest.raises(ValueError, match="weights.safetensors: not a conflict scorer"):
         ConflictScorer.load(other)
+    good = tmp_path / "good.safetensors"
+    ConflictScorer(hidden=4).save(good)
+    from safetensors import safe_open
+
+    with safe_open(str(good), "pt") as f:
+        meta = f.metadata()
+    save_file({"mean": torch.zeros(len(FEATURES))}, str(good), metadata=meta)
+    with pytest.raises(ValueError, match="good.safetensors: a damaged conflict scorer"):
+        ConflictScorer.load(good)
 
 
 def _constant(p: float) -> ConflictScorer:

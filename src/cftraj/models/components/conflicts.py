@@ -103,7 +103,14 @@ def colliding_pairs(
     hits = sample_collisions(batch, traj[:, None], geometry)[:, 0]
     rows = hits.nonzero(as_tuple=True)[0]
     window = batch.window[rows]
-    same = (window[:, None] == window[None, :]).triu(1)
+    # Only pairs whose swept boxes (the path's bounds, widened by the agent's reach)
+    # overlap can collide: the exact test runs on those.
+    reach = (batch.extent.norm(dim=-1) / 2 if geometry.kind == "box"
+             else torch.full_like(batch.extent[:, 0], geometry.radius))[rows]  # fmt: skip
+    lo = traj[rows].amin(dim=1) - reach[:, None]
+    hi = traj[rows].amax(dim=1) + reach[:, None]
+    near = ((lo[:, None] <= hi[None, :]) & (lo[None, :] <= hi[:, None])).all(-1)
+    same = ((window[:, None] == window[None, :]) & near).triu(1)
     a, b = same.nonzero(as_tuple=True)
     pi, pj = rows[a], rows[b]
     first = pair_first_step(batch, traj, pi, pj, geometry)
@@ -215,8 +222,11 @@ class ConflictScorer(nn.Module):
                 f"{path}: its features {', '.join(features)} are not this version's "
                 f"({', '.join(FEATURES)}); fit it again"
             )
-        scorer = cls(int(meta["hidden"]), features)
-        scorer.load_state_dict(state)
+        scorer = cls(int(meta.get("hidden", 0)) or 1, features)
+        try:
+            scorer.load_state_dict(state)
+        except RuntimeError as exc:  # tensors missing or of other shapes
+            raise ValueError(f"{path}: a damaged conflict scorer ({exc})") from None
         return scorer.eval()
 
 
