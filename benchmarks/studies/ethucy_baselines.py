@@ -112,6 +112,8 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
             return {"model": model, "scene": scene, "error": f"evaluate exit {rc}, see {log}"}
         write_json_atomic(run / "timing.json", timing)
     entry = json.loads(result.read_text())
+    if isinstance(entry, list):  # cftraj evaluate writes one entry per split
+        entry = next(e for e in entry if e["split"] == scene)
     timing_file = run / "timing.json"
     entry["timing"] = json.loads(timing_file.read_text()) if timing_file.is_file() else timing
     run_json = run / "run.json"

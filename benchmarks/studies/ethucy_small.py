@@ -75,7 +75,8 @@ def main() -> None:
            "--models", *args.models, "--jobs", str(args.jobs), "--threads", str(args.threads),
            "--seed", str(args.seed), *BUDGET]  # fmt: skip
     print("$ " + " ".join(cmd[1:]), flush=True)
-    subprocess.run(cmd, check=True)
+    if subprocess.run(cmd).returncode != 0:
+        raise SystemExit(f"ethucy_baselines.py failed; its runs' logs are in {args.out / 'runs'}")
     summary = json.loads((args.out / "runs" / "summary.json").read_text())
     cv = {e["split"]: e["metrics"] for e in summary["cv"]}
     rows = [("cv", *(cell(cv[s]) for s in (*SCENES, "average")), "1.000")]
