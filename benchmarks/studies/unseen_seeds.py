@@ -13,7 +13,9 @@ the average RMSE at 5 s over constant velocity's, each scenario's ADE over const
 velocity's and the worst scenario's.  Models that sample (S-GAN) get a second row,
 their best-of-K minADE over constant velocity's ADE.  ``--cache`` keeps every
 evaluation (keyed by the data and the weights), so a later call with more seeds
-evaluates only those.
+evaluates only those.  ``--runs LABEL=RUN_DIR`` adds the model trained in a run folder
+(``cftraj train --out RUN_DIR``) as a row of its own, for a retrained model beside the
+packaged one.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import torch
 
 from cftraj.bench.tables import Table
 from cftraj.bench.unseen import SPLITS, EvaluationCache, publish, ratio_cells
-from cftraj.models import get_predictor, missing_extra
+from cftraj.models import get_predictor, load_predictor, missing_extra
 from cftraj.models.pretrained import available_pretrained
 from cftraj.progress import progress_bar
 
@@ -54,21 +56,35 @@ def main() -> None:
     ap.add_argument("--tables-out", type=Path, default=None)
     ap.add_argument("--name", default="unseen-seeds")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--runs",
+        nargs="*",
+        default=[],
+        metavar="LABEL=RUN_DIR",
+        help="run folders evaluated beside the packaged models, one row each",
+    )
     args = ap.parse_args()
+    runs = []
+    for item in args.runs:
+        label, sep, folder = item.partition("=")
+        if not sep or not label or not (Path(folder) / "model.json").is_file():
+            raise SystemExit(f"--runs {item!r}: expected LABEL=RUN_DIR, a cftraj train folder")
+        runs.append((label, Path(folder)))
     if 0 in args.seeds:
         raise SystemExit("seed 0 is the packaged models' training data; choose other seeds")
     torch.set_num_threads(args.threads)
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     data = [dataset(args.data_root, s, args.clips) for s in args.seeds]
     cache = EvaluationCache(args.cache)
-    with progress_bar("evaluations", total=(len(models) + 1) * len(data)) as advance:
+    predictors = [(name, get_predictor(name, pretrained=True)) for name in models]
+    predictors += [(label, load_predictor(folder)) for label, folder in runs]
+    with progress_bar("evaluations", total=(len(predictors) + 1) * len(data)) as advance:
         cv = []
         for d in data:
             cv.append(cache.metrics(get_predictor("cv"), d))
             advance(1)
         rows = []
-        for name in models:
-            predictor = get_predictor(name, pretrained=True)
+        for name, predictor in predictors:
             got = []
             for d in data:
                 got.append(cache.metrics(predictor, d))
@@ -85,11 +101,14 @@ def main() -> None:
     )
     if models != packaged:
         command += f" --models {','.join(models)}"
+    if runs:
+        command += " --runs " + " ".join(f"'{label}=RUN_DIR'" for label, _ in runs)
+    what = "packaged models and runs" if runs else "packaged models"
     table = Table(
         ("model", "RMSE 5 s ÷ CV", *(f"ADE ÷ CV: {s}" for s in SPLITS), "worst ADE ÷ CV"),
         "lrrrrrr",
         tuple(rows),
-        about=f"packaged models on the test parts of seeds {', '.join(map(str, args.seeds))} "
+        about=f"{what} on the test parts of seeds {', '.join(map(str, args.seeds))} "
         f"({args.clips:,} clips each), mean ± std over the seeds",
         command=command,
     )

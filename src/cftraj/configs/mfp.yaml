@@ -1,13 +1,16 @@
 # MFP (Tang & Salakhutdinov 2019): an LSTM encoder per agent, dynamic attention over the
 # other agents, 3 discrete latent modes, one GRU decoder per mode that attends to the
-# others at every future step, trained by EM with teacher forcing (docs/baselines.md).
+# others at every future step, trained by EM (docs/baselines.md).
 model:
   embed_dim: 32
   encoder_dim: 64
   decoder_dim: 64
   att_dim: 32
   num_modes: 3
-  teacher_forcing: true
+  # The decoder reads its own rollout while training too: with teacher forcing (the true
+  # positions) its RMSE at 5 s was 0.881x constant velocity's on five unseen seeds,
+  # without it 0.836x (docs/baselines.md, "MFP without teacher forcing").
+  teacher_forcing: false
   # Heading-aligned frames: the encoder, the attention's relative positions and the
   # decoder are rotation-invariant, so rotation augmentation would change nothing.
   frame: heading
