@@ -61,3 +61,18 @@ def test_the_cache_keys_on_data_and_weights(tmp_path: Path, monkeypatch) -> None
     (data / "manifest.json").write_text('{"seed": 6}')
     cache.metrics(model, data)
     assert calls == ["lin"] * 3  # new weights, then new data: evaluated again
+
+
+def test_unseen_seeds_refuses_a_run_that_is_not_a_run_folder(tmp_path: Path, monkeypatch) -> None:
+    import sys
+
+    import pytest
+
+    from tests._benchmarks import load_benchmark
+
+    script = load_benchmark("unseen_seeds")
+    for bad in ("no-equals-sign", f"label={tmp_path}"):
+        argv = ["unseen_seeds.py", "--seeds", "22", "--data-root", str(tmp_path), "--runs", bad]
+        monkeypatch.setattr(sys, "argv", argv)
+        with pytest.raises(SystemExit, match="expected LABEL=RUN_DIR"):
+            script.main()
