@@ -11,12 +11,14 @@ at every future step it attends again to where the other agents were one step be
 relative to where this agent was, and emits a bivariate Gaussian
 (:class:`~cftraj.models.components.GaussianHead`, shared by the modes).
 
-The interaction is what makes the decoder "interactive": while training, the positions
-the attention reads are the ground truth one step before (teacher forcing,
-``teacher_forcing: true``), so each mode's likelihood of a row is exact and the modes of
-different rows need no enumeration; at prediction they are the model's own: each row
-rolls out all its modes against the other rows' most probable mode, so the most
-probable modes of a window form one consistent joint rollout.
+The interaction is what makes the decoder "interactive": at prediction the positions
+the attention reads are the model's own: each row rolls out all its modes against the
+other rows' most probable mode, so the most probable modes of a window form one
+consistent joint rollout.  While training they are the same rollout
+(``teacher_forcing: false``, the configuration's default), or the ground truth one step
+before (teacher forcing, ``teacher_forcing: true``: each mode's likelihood of a row is
+then exact, but training never sees the errors the rollout compounds; on unseen data
+it was the less accurate, docs/baselines.md).
 
 Training is EM: the E-step takes the posterior over modes ``p(z | history, future)``
 under the current weights (detached), the M-step ascends the expected complete-data
