@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import hashlib
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -37,6 +39,22 @@ __all__ = ["SLICE_FILE", "choose_clips", "derive_small", "slice_ethucy"]
 
 #: What :func:`slice_ethucy` wrote, in its output folder.
 SLICE_FILE = "slice.json"
+
+
+@contextmanager
+def _new_folder(out: Path) -> Iterator[Path]:
+    """Yields ``out.partial`` (emptied first), renamed onto ``out`` on success and
+    removed on any error, so a failed write leaves no folder behind."""
+    tmp = out.with_name(out.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        yield tmp
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def choose_clips(clips: list[dict[str, Any]], n: int, seed: int) -> list[dict[str, Any]]:
@@ -79,11 +97,8 @@ def derive_small(
     ids = {int(c["clip"]) for c in chosen}
     runs = sorted({int(c["run"]) for c in chosen})
     by_index = {int(r["plan"]["index"]): r for r in manifest["runs"]}
-    tmp = out.with_name(out.name + ".partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    (tmp / "runs").mkdir(parents=True)
-    try:
+    with _new_folder(out) as tmp:
+        (tmp / "runs").mkdir()
         for run in runs:
             entry = by_index[run]
             table = pq.read_table(source / entry["file"], filters=[("clip", "in", sorted(ids))])
@@ -116,10 +131,6 @@ def derive_small(
             "tracker_noise": asdict(noise),
         }
         write_json_atomic(tmp / MANIFEST, derived)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return derived
 
 
@@ -143,11 +154,8 @@ def slice_ethucy(source: str | Path, out: str | Path, fraction: float) -> dict[s
     check_root(source)
     if out.exists():
         raise CftrajError(f"{out}: exists already; the slice is written to a new folder")
-    tmp = out.with_name(out.name + ".partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
     files: dict[str, dict[str, int]] = {}
-    try:
+    with _new_folder(out) as tmp:
         for part in ("all_data", "train", "val"):
             (tmp / part).mkdir(parents=True)
             for path in sorted((source / part).glob("*.txt")):
@@ -163,8 +171,4 @@ def slice_ethucy(source: str | Path, out: str | Path, fraction: float) -> dict[s
                 files[f"{part}/{path.name}"] = {"lines": len(cells), "kept": int(kept.sum())}
         info = {"from": str(source), "fraction": fraction, "files": files}
         write_json_atomic(tmp / SLICE_FILE, info)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return info
