@@ -53,7 +53,7 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import averages, render, seed_table
+from cftraj.bench.collisions_page import REFINE, REFINE_AFTER_1S, averages, render, seed_table
 from cftraj.bench.tables import parse_table, write_table
 from cftraj.bench.unseen import JsonCache, weights_digest
 from cftraj.io import atomic_path, write_json_atomic
@@ -62,11 +62,6 @@ from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
 JOINT = {"joint_samples": 20, "joint_collision_weight": 2.0, "joint_spread": 0.25}
-#: The test-time joint refinement (cftraj.models.components.refine), chosen on the
-#: validation windows of seed 21 (docs/collisions.md); and with its first second kept,
-#: the most recall there at most twice the truth's collisions.
-REFINE = {"refine_steps": 1000, "refine_weight": 1.0, "refine_after": 0.0}
-REFINE_AFTER_1S = {**REFINE, "refine_after": 1.0}
 #: That refinement of the mean and of each joint sample (``samples %``).
 REFINE_SAMPLES = {**REFINE_AFTER_1S, "refine_samples": True}
 

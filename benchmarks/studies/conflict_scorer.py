@@ -31,7 +31,7 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import averages, seed_table
+from cftraj.bench.collisions_page import REFINE, REFINE_AFTER_1S, averages, seed_table
 from cftraj.bench.tables import parse_table, write_table
 from cftraj.config import parse_overrides
 from cftraj.data.registry import get_dataset
@@ -47,8 +47,6 @@ from cftraj.models.components.conflicts import (
 from cftraj.progress import progress_bar
 
 THRESHOLDS = (0.5, 0.3, 0.2, 0.1, 0.05)
-#: The flagship's refinement (benchmarks/studies/collisions.py's REFINE).
-REFINE = {"refine_steps": 1000, "refine_weight": 1.0}
 
 
 def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]:
@@ -57,18 +55,21 @@ def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]
         ("cv", "cv", {}),
         ("cs-lstm", "cs-lstm", {}),
         ("cf-lstm", "cf-lstm", {}),
-        ("cf-lstm + joint + refine after 1 s", "cf-lstm", {**REFINE, "refine_after": 1.0}),
+        ("cf-lstm + joint + refine after 1 s", "cf-lstm", REFINE_AFTER_1S),
     ] + [
         (f"cf-lstm + joint + refine, conflicts p ≥ {t} kept", "cf-lstm",
          {**REFINE, "refine_keep": str(scorer_file), "refine_keep_at": t})
         for t in at
     ]  # fmt: skip
+    predictors = []
+    for label, model, settings in variants:
+        predictor = get_predictor(model, pretrained=model != "cv")
+        set_sample_fields(predictor, settings)
+        predictors.append((label, predictor))
     per_dir = []
     for data_dir in dirs:
         rows = {}
-        for label, model, settings in variants:
-            predictor = get_predictor(model, pretrained=model != "cv")
-            set_sample_fields(predictor, settings)
+        for label, predictor in predictors:
             rows[label] = averages(predictor, data_dir, "val")
             r = rows[label]
             print(f"{data_dir.name} {label}: pred-pred {r['pred_pred']:.2f} % (truth "

@@ -12,6 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+#: The test-time joint refinement (cftraj.models.components.refine), chosen on the
+#: validation windows of seed 21 (docs/collisions.md); and with its first second kept,
+#: the most recall there at most twice the truth's collisions.
+REFINE = {"refine_steps": 1000, "refine_weight": 1.0, "refine_after": 0.0}
+REFINE_AFTER_1S = {**REFINE, "refine_after": 1.0}
+
 HEAD = (
     "| model | pred-pred % | × truth | pred-gt % | recall | false % | samples % | ADE (m) "
     "| worst ADE × CV | RMSE 5 s (m) | × CS-LSTM |\n"
