@@ -84,22 +84,22 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
         if (run / "timing.json").is_file():
             timing = json.loads((run / "timing.json").read_text())
     if not result.is_file():
-        cmd = [sys.executable, "-m", "cftraj.cli", "train", model, "--dataset", "ethucy",
-               "--data-dir", str(args.data_dir), "--split", scene, "--out", str(run),
-               "--seed", str(args.seed)]  # fmt: skip
-        if model == "cf-lstm":
-            try:
-                teacher, timing["teacher_s"] = train_teacher(scene, args)
-            except RuntimeError as err:
-                return {"model": model, "scene": scene, "error": str(err)}
-            cmd += ["--teacher", str(teacher)]
-        if args.max_epochs is not None:
-            cmd += ["--max-epochs", str(args.max_epochs)]
-        if args.limit_train_batches is not None:
-            cmd += ["--set", f"train.limit_train_batches={args.limit_train_batches}"]
-        for item in args.set:
-            cmd += ["--set", item]
         if not trained:
+            cmd = [sys.executable, "-m", "cftraj.cli", "train", model, "--dataset", "ethucy",
+                   "--data-dir", str(args.data_dir), "--split", scene, "--out", str(run),
+                   "--seed", str(args.seed)]  # fmt: skip
+            if model == "cf-lstm":
+                try:
+                    teacher, timing["teacher_s"] = train_teacher(scene, args)
+                except RuntimeError as err:
+                    return {"model": model, "scene": scene, "error": str(err)}
+                cmd += ["--teacher", str(teacher)]
+            if args.max_epochs is not None:
+                cmd += ["--max-epochs", str(args.max_epochs)]
+            if args.limit_train_batches is not None:
+                cmd += ["--set", f"train.limit_train_batches={args.limit_train_batches}"]
+            for item in args.set:
+                cmd += ["--set", item]
             rc, timing["train_s"] = _run(cmd, log, args.threads)
             if rc != 0:
                 return {"model": model, "scene": scene, "error": f"train exit {rc}, see {log}"}
@@ -116,9 +116,8 @@ def train_and_evaluate(model: str, scene: str, args: argparse.Namespace) -> dict
         entry = next(e for e in entry if e["split"] == scene)
     timing_file = run / "timing.json"
     entry["timing"] = json.loads(timing_file.read_text()) if timing_file.is_file() else timing
-    run_json = run / "run.json"
-    if run_json.is_file():
-        meta = json.loads(run_json.read_text())
+    if finished.is_file():
+        meta = json.loads(finished.read_text())
         entry["epochs"] = meta.get("epochs")
         entry["val_ade"] = kept_val_ade(run, meta.get("monitor", "val_loss"))
     return entry
