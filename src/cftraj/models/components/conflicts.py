@@ -68,18 +68,20 @@ _KIND = "cftraj-conflict-scorer"
 
 def pair_first_step(
     batch: SceneBatch, traj: Tensor, pi: Tensor, pj: Tensor, geometry: CollisionGeometry,
-    valid: Tensor | None = None,
+    valid: Tensor | None = None, heading0: Tensor | None = None,
 ) -> Tensor:  # fmt: skip
     """``(P,)`` the first step at which rows ``pi`` and ``pj`` of ``traj`` ``(N, F, 2)``
     collide with each other alone (the metric's check on the pair; ``F`` where never).
 
     Args:
         valid: ``(N, F)`` bool, the steps each row is there (default all).
+        heading0: ``(N,)`` each row's last observed heading, where the caller has it
+            (boxes; default: from the history's motion).
     """
     pair = torch.stack([traj[pi], traj[pj]], 1)  # (P, 2, F, 2)
     ok = None if valid is None else torch.stack([valid[pi], valid[pj]], 1)
     if geometry.kind == "box":
-        h0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
+        h0 = _last_heading(batch) if heading0 is None else heading0
         first = first_collision_step_boxes(
             pair, ok,
             torch.stack([batch.extent[pi, 0], batch.extent[pj, 0]], 1),
@@ -118,6 +120,11 @@ def colliding_pairs(
     return pi[keep], pj[keep], first[keep]
 
 
+def _last_heading(batch: SceneBatch) -> Tensor:
+    """``(N,)`` radians, each row's heading at its last observed step."""
+    return headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
+
+
 def _along_accel(batch: SceneBatch) -> Tensor:
     """``(N,)`` m/s^2 along the motion over the last half second of history (0 where
     that part of the history is missing)."""
@@ -140,14 +147,14 @@ def pair_features(
     p, v = batch.hist[:, -1], batch.hist_vel[:, -1]
     steps = torch.arange(1, n_fut + 1, dtype=p.dtype, device=p.device) * batch.dt
     cv = p[:, None] + v[:, None] * steps[None, :, None]
-    cv_first = pair_first_step(batch, cv, pi, pj, geometry)
+    h0 = _last_heading(batch)
+    cv_first = pair_first_step(batch, cv, pi, pj, geometry, heading0=h0)
     dp, dv = p[pj] - p[pi], v[pj] - v[pi]
     gap = dp.norm(dim=-1)
     closing = -(dp * dv).sum(-1) / gap.clamp_min(1e-6)
     tca = (-(dp * dv).sum(-1) / dv.square().sum(-1).clamp_min(1e-9)).clamp(-5.0, 20.0)
     si, sj = v[pi].norm(dim=-1), v[pj].norm(dim=-1)
     acc = _along_accel(batch)
-    h0 = headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
     dh = torch.remainder(h0[pj] - h0[pi] + torch.pi, 2 * torch.pi).sub(torch.pi).abs()
     ext = batch.extent
     cols = [
