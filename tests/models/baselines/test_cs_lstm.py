@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from cftraj.data.registry import DatasetInfo
 from cftraj.data.windows import WindowSpec
@@ -119,6 +120,41 @@ def test_train_rows_decodes_and_scores_only_those_rows(rows: str) -> None:
     full.load_state_dict(model.state_dict())
     full.eval()
     torch.testing.assert_close(model(batch).gaussian, full(batch).gaussian)
+
+
+@pytest.mark.parametrize("maneuvers", [False, True])
+def test_train_rows_pool_only_those_rows_as_full_pooling_would(maneuvers: bool) -> None:
+    # Under train_rows=ego, training pools and decodes the ego rows alone; their
+    # Gaussians, maneuvers and loss are what pooling every row and then keeping the
+    # ego rows gives (the same weights, trained on every row, masked to the egos).
+    torch.manual_seed(0)
+    cfg = {"use_maneuvers": maneuvers, "maneuver_labels": "trajectory"}
+    ego = build_model("cs-lstm", {**cfg, "train_rows": "ego"}, CTX)
+    full = build_model("cs-lstm", cfg, CTX)
+    full.load_state_dict(ego.state_dict())
+    batch = random_batch(4, [4, 3, 5])
+    rows = batch.window_ptr[:-1]
+    ego.train(), full.train()
+    out, ref = ego(batch), full(batch)
+    assert torch.equal(out.aux["rows"], rows)
+    torch.testing.assert_close(out.gaussian[rows], ref.gaussian[rows])
+    torch.testing.assert_close(out.aux["social"], ref.aux["social"][rows])
+    only = torch.zeros(batch.num_rows, dtype=torch.bool)
+    only[rows] = True
+    masked = replace(batch, fut_valid=batch.fut_valid & only[:, None])
+    expected = full.loss(masked, ref)
+    got = ego.loss(batch, out)
+    if maneuvers:
+        assert torch.equal(out.aux["lat_maneuver"], ref.aux["lat_maneuver"][rows])
+        # The full model's cross-entropy covers every labelled row: the egos' alone here.
+        lat, lon = full.maneuver_targets(batch)  # type: ignore[attr-defined]
+        ce = F.cross_entropy(ref.aux["lat_logits"][rows], lat[rows]) + F.cross_entropy(
+            ref.aux["lon_logits"][rows], lon[rows]
+        )
+        torch.testing.assert_close(got["maneuver_ce"], ce)
+        torch.testing.assert_close(got["loss"], expected["nll"] + ce)
+    else:
+        torch.testing.assert_close(got["loss"], expected["loss"])
 
 
 def test_trains_on_toy_with_maneuvers_and_round_trips(

@@ -126,8 +126,12 @@ class CSLSTM(SocialLSTM):
         )
 
     def _forward(self, batch: SceneBatch) -> ModelOutput:
+        # While training under train_rows, only the trained rows are pooled, given
+        # maneuvers and decoded (every row is still encoded: it is a neighbour's input);
+        # their encodings, logits and maneuvers in ``aux`` are of ``aux["rows"]`` only.
+        rows = self.loss_rows(batch) if self.training else None
         with self.autocast(batch.hist):
-            hidden, social, context = self.encode(batch)
+            hidden, social, context = self.encode(batch, rows)
         hidden, social, context = hidden.float(), social.float(), context.float()
         aux = {"hidden": hidden, "social": social, "context": context}
         decoder_in = context
@@ -136,7 +140,7 @@ class CSLSTM(SocialLSTM):
             lat, lon = lat_logits.argmax(dim=-1), lon_logits.argmax(dim=-1)
             if self.training:
                 # Teacher forcing where a label is known; prediction never gets here.
-                lat_t, lon_t = self.maneuver_targets(batch)
+                lat_t, lon_t = self.row_targets(batch, rows)
                 lat = torch.where(lat_t >= 0, lat_t, lat)
                 lon = torch.where(lon_t >= 0, lon_t, lon)
             onehot = [F.one_hot(lat, LAT_CLASSES), F.one_hot(lon, LON_CLASSES)]
@@ -145,20 +149,23 @@ class CSLSTM(SocialLSTM):
                 lat_logits=lat_logits, lon_logits=lon_logits, lat_maneuver=lat, lon_maneuver=lon
             )
         # The family's decoding of the trained rows only (placeholders elsewhere).
-        rows = self.loss_rows(batch) if self.training else None
-        out = self.decode(batch, decoder_in if rows is None else decoder_in[rows], rows)
+        out = self.decode(batch, decoder_in, rows)
         out.aux.update(aux)
+        if rows is not None:
+            out.aux["rows"] = rows
         return out
+
+    def row_targets(self, batch: SceneBatch, rows: Tensor | None) -> tuple[Tensor, Tensor]:
+        """:meth:`maneuver_targets` of ``rows`` (indices; all rows if None)."""
+        lat, lon = self.maneuver_targets(batch)
+        return (lat, lon) if rows is None else (lat[rows], lon[rows])
 
     def loss(self, batch: SceneBatch, out: ModelOutput) -> dict[str, Tensor]:
         """The family's loss (NLL and point losses) plus the maneuver cross-entropy."""
         losses = super().loss(batch, out)
         if self.config.use_maneuvers:
-            lat_t, lon_t = self.maneuver_targets(batch)
-            decoded = out.aux.get("decoded")
-            if decoded is not None:
-                lat_t = torch.where(decoded, lat_t, -1)
-                lon_t = torch.where(decoded, lon_t, -1)
+            # The logits are of the decoded rows only (aux["rows"]) under train_rows.
+            lat_t, lon_t = self.row_targets(batch, out.aux.get("rows"))
             ce = _masked_ce(out.aux["lat_logits"], lat_t) + _masked_ce(out.aux["lon_logits"], lon_t)
             losses["loss"] = losses["loss"] + self.config.maneuver_weight * ce
             losses["maneuver_ce"] = ce.detach()
