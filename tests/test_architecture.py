@@ -22,6 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cftraj.progress",
         "cftraj.sampling",
         "cftraj.cluster",
+        "cftraj.runtime",
     ),
     ("cftraj.graph", "cftraj.losses", "cftraj.metrics"),
     ("cftraj.data", "cftraj.env", "cftraj.provenance", "cftraj.results"),

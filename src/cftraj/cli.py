@@ -153,7 +153,10 @@ def _main(argv: Sequence[str] | None) -> int:
             )
         import torch
 
+        from cftraj.runtime import keep_freed_memory
+
         torch.set_num_threads(args.threads)
+        keep_freed_memory()  # freed tensors' memory reused, not faulted in again
         # Figures are written to files: no window, whatever display the shell has.  Only
         # this entry point chooses; library users keep theirs.
         os.environ.setdefault("MPLBACKEND", "Agg")

@@ -21,6 +21,7 @@ from cftraj.data.registry import DatasetInfo, get_dataset
 from cftraj.errors import CftrajError
 from cftraj.io import check_writable, folder_lock, remove_stale_temporaries
 from cftraj.models import model_class
+from cftraj.runtime import keep_freed_memory
 from cftraj.train.config import TrainConfig, effective_config
 from cftraj.train.folder import (
     CONFIG_FILE,
@@ -67,6 +68,9 @@ def train(
     with ``profile``, the time of each phase of the run goes into its ``profile.json``
     (:mod:`cftraj.train.profile`).
 
+    It sets the process's allocator to keep freed memory for reuse
+    (:func:`cftraj.runtime.keep_freed_memory`): a faster training step.
+
     The run folder is held for the run (:func:`cftraj.io.folder_lock`): a second
     ``train`` into it while the first runs is refused with a clear error.  The
     processes a multi-device run starts for its other ranks share their rank 0's hold.
@@ -74,6 +78,7 @@ def train(
     out = Path(out)
     info = get_dataset(dataset)
     split = _checked_split(info, split)
+    keep_freed_memory()
 
     where = Devices(accelerator, devices, strategy, num_nodes)
 
