@@ -22,8 +22,13 @@ batch 128, one process each with ``--threads`` torch threads and no loader worke
   combinations) and ``maskedMSETest`` over its loader; cftraj's ``predict`` (the
   predicted maneuver only) and the same squared-error sums over batches of windows.
 
+cftraj's side sets the allocator as ``cftraj train`` does (freed memory kept for reuse,
+:func:`cftraj.runtime.keep_freed_memory`).  The reference runs as published, and with
+``--reference-allocator both`` (the default) also with that same setting, so that the
+ratio shows what the setting gives and what the code does.
+
 Each measurement is a fresh subprocess, timed after ``--warmup`` batches; the rounds
-interleave the four, and the best of the rounds is reported with the ratio.
+interleave them, and the best of the rounds is reported with the ratio.
 """
 
 from __future__ import annotations
@@ -40,6 +45,9 @@ _REF_CHILD = r"""
 import sys, time, json, torch
 sys.path.insert(0, sys.argv[1])
 torch.set_num_threads(int(sys.argv[4]))
+if sys.argv[7] == "kept":
+    from cftraj.runtime import keep_freed_memory
+    assert keep_freed_memory()
 from torch.utils.data import DataLoader
 from model import highwayNet
 from utils import ngsimDataset, maskedNLL, maskedMSETest
@@ -83,6 +91,8 @@ _OURS_CHILD = r"""
 import sys, time, json, logging, warnings
 import numpy as np, torch
 torch.set_num_threads(int(sys.argv[3]))
+from cftraj.runtime import keep_freed_memory
+keep_freed_memory()  # as cftraj train and the other commands do
 import lightning.pytorch as pl
 from cftraj.data.batch import collate_windows
 from cftraj.data.registry import get_dataset
@@ -187,20 +197,24 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--reference-allocator", choices=("both", "default", "kept"), default="both",
+                    help="the reference as published (default), with cftraj's allocator "
+                         "setting (kept), or both")  # fmt: skip
     args = ap.parse_args()
     for name in ("model.py", "utils.py"):
         if not (args.reference / name).is_file():
             raise SystemExit(f"{args.reference}: no {name} (a checkout of the reference?)")
     ref, data = prepare(args.workdir, args.reference, args.rows)
     n, w, t = str(args.batches), str(args.warmup), str(args.threads)
-    runs = {
-        ("reference", "train"): [sys.executable, "-c", _REF_CHILD, str(ref), "train",
-                                 str(data / "TrainSet.mat"), t, n, w],
-        ("cftraj", "train"): [sys.executable, "-c", _OURS_CHILD, "train", str(data), t, n, w],
-        ("reference", "eval"): [sys.executable, "-c", _REF_CHILD, str(ref), "eval",
-                                str(data / "TestSet.mat"), t, n, w],
-        ("cftraj", "eval"): [sys.executable, "-c", _OURS_CHILD, "eval", str(data), t, n, w],
-    }  # fmt: skip
+    allocators = ("default", "kept") if args.reference_allocator == "both" else (
+        args.reference_allocator,)  # fmt: skip
+    runs: dict[tuple[str, str], list[str]] = {}
+    for mode, mat in (("train", "TrainSet.mat"), ("eval", "TestSet.mat")):
+        for alloc in allocators:
+            name = "reference" if alloc == "default" else "ref+alloc"
+            runs[(name, mode)] = [sys.executable, "-c", _REF_CHILD, str(ref), mode,
+                                  str(data / mat), t, n, w, alloc]  # fmt: skip
+        runs[("cftraj", mode)] = [sys.executable, "-c", _OURS_CHILD, mode, str(data), t, n, w]
     best: dict[tuple[str, str], float] = {}
     for r in range(args.rounds):
         for key, cmd in runs.items():
@@ -213,10 +227,18 @@ def main() -> None:
 
     cpu = cpu_model("unknown CPU")
     print(f"\nbest of {args.rounds} rounds, {args.threads} threads, batch 128, {cpu}")
-    print(f"{'':<6} {'reference':>10} {'cftraj':>10} {'ratio':>7}")
+    refs = [name for name in ("reference", "ref+alloc") if (name, "train") in best]
+    print(f"{'':<6}" + "".join(f"{name:>11}" for name in refs) + f"{'cftraj':>9}"
+          + "".join(f"{'/ ' + name:>13}" for name in refs))  # fmt: skip
     for mode in ("train", "eval"):
-        a, b = best[("reference", mode)], best[("cftraj", mode)]
-        print(f"{mode:<6} {a:>10.0f} {b:>10.0f} {b / a:>6.2f}x")
+        ours = best[("cftraj", mode)]
+        rates = [best[(name, mode)] for name in refs]
+        print(f"{mode:<6}" + "".join(f"{a:>11.0f}" for a in rates) + f"{ours:>9.0f}"
+              + "".join(f"{ours / a:>12.2f}x" for a in rates))  # fmt: skip
+    print(
+        f"\nreproduce: python benchmarks/perf/vs_reference.py --reference CHECKOUT "
+        f"--rounds {args.rounds} --threads {args.threads} --batches {args.batches}"
+    )
 
 
 if __name__ == "__main__":
