@@ -403,16 +403,39 @@ def time_to_accuracy(args: argparse.Namespace, ref: Path, data: Path) -> None:
         f"--threads {result['threads']} --ref-epochs {pre},{post}{sets}{capped}"
     )
     print(f"\nreproduce: {command}")
-    if args.table_out is not None:
-        from cftraj.bench.tables import Table, write_table
+    from cftraj.bench.tables import Table, write_table
 
+    steps_per_epoch = theirs["steps"] // len(theirs["curve"])
+    last = theirs["curve"][-1]["epoch"]
+    shown = [c for c in theirs["curve"] if c["epoch"] % 5 == 0 or c["epoch"] in (1, last)]
+    curve = Table(
+        columns=("epoch", "phase", "steps", "wall (s)", "validation RMSE 5 s (m)"),
+        align="rlrrr",
+        rows=tuple(
+            (
+                str(c["epoch"]),
+                "MSE" if c["epoch"] <= pre else "NLL",
+                f"{c['epoch'] * steps_per_epoch:,}",
+                f"{c['wall_s']:,.0f}",
+                f"{c['val_rmse5']:.2f}",
+            )
+            for c in shown
+        ),  # fmt: skip
+        about=f"the reference's validation curve, {result['cpu']}",
+        command=command,
+    )
+    print("\nthe reference's validation curve\n" + curve.markdown())
+    if args.curve_out is not None:
+        write_table(args.curve_out, curve)
+    if args.table_out is not None:
         patience = f", patience {result['ref_patience']}" if result.get("ref_patience") else ""
+        budget = f", {result['max_steps']:,} steps" if result["max_steps"] else ""
         rows = tuple(
             (name, f"{r['steps']:,}", f"{r['wall_s']:,.0f}", f"{r['wall_to_kept_s']:,.0f}",
              f"{r['wall_s'] / theirs['wall_s']:.2f}×", f"{r['test_rmse5']:.3f}",
              f"{r['test_rmse5'] / theirs['test_rmse5']:.3f}")
             for name, r in ((f"reference (its train.py, {pre}+{post} epochs{patience})", theirs),
-                            ("cftraj (packaged defaults" + sets + ")", mine))
+                            (f"cftraj (packaged defaults{sets}{budget})", mine))
         ) + (("constant velocity", "", "", "", "", f"{result['cv']['test_rmse5']:.3f}",
               f"{result['cv']['test_rmse5'] / theirs['test_rmse5']:.3f}"),)  # fmt: skip
         write_table(args.table_out, Table(
@@ -467,6 +490,8 @@ def main() -> None:
     ap.add_argument("--tta-dir", type=Path, default=None,
                     help="the time-to-accuracy runs (WORKDIR/time-to-accuracy)")  # fmt: skip
     ap.add_argument("--table-out", type=Path, default=None, help="the docs' table file to write")
+    ap.add_argument("--curve-out", type=Path, default=None,
+                    help="the reference's validation curve (--time-to-accuracy)")  # fmt: skip
     args = ap.parse_args()  # fmt: skip
     for name in ("model.py", "utils.py"):
         if not (args.reference / name).is_file():
