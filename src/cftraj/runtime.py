@@ -4,10 +4,12 @@ A training step allocates and frees tensors of megabytes: the recurrent kernels'
 workspaces, their saved activations, the gradients.  glibc's ``malloc`` serves a block
 that large with a fresh ``mmap`` and gives it back to the system on ``free``, so every
 step touches new pages and faults each one in.  CS-LSTM's training step on NGSIM-like
-windows (batch 128, one thread, packaged defaults) faulted 8,600 pages per step and took
-260 ms; with the blocks kept in the heap for reuse, 1,800 and 235 ms (2-core AVX2 AMD
-EPYC, the other core idle, best of 2 interleaved rounds of
-``python benchmarks/perf/allocator.py``; CF-LSTM's step 1.10x faster too).
+windows (batch 128, one thread, packaged defaults) faulted 8,200 pages per step and took
+264 ms; with the blocks kept in the heap for reuse, 320 and 248 ms, 1.06x (CF-LSTM's
+step 1.09x; 2-core AVX2 AMD EPYC, the other core idle, best of 4 interleaved rounds of
+``python benchmarks/perf/allocator.py``).  In the side-by-side comparison with the
+reference CS-LSTM (``benchmarks/perf/vs_reference.py``) the same setting made the
+reference's training step 1.07x faster.
 
 :func:`keep_freed_memory` sets that: blocks up to 64 MiB come from the heap, and
 freed heap memory is kept for the process (up to 1 GiB at the heap's top) instead of
