@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 import cftraj.bench.unseen as unseen
 from cftraj.bench.unseen import SPLITS, EvaluationCache, mean_std, ratio_cells
+from tests._benchmarks import load_benchmark
 
 
 def _m(rmse5: float, ade: float, min_ade: float | None = None) -> dict:
@@ -64,12 +67,6 @@ def test_the_cache_keys_on_data_and_weights(tmp_path: Path, monkeypatch) -> None
 
 
 def test_unseen_seeds_refuses_a_run_that_is_not_a_run_folder(tmp_path: Path, monkeypatch) -> None:
-    import sys
-
-    import pytest
-
-    from tests._benchmarks import load_benchmark
-
     script = load_benchmark("unseen_seeds")
     for bad in ("no-equals-sign", f"label={tmp_path}"):
         argv = ["unseen_seeds.py", "--seeds", "22", "--data-root", str(tmp_path), "--runs", bad]
