@@ -226,6 +226,53 @@ def test_refine_keep_leaves_a_scored_conflict_as_predicted(tmp_path: Path) -> No
     torch.testing.assert_close(model.predict(batch).mean, mean)
 
 
+def test_refine_keep_commits_a_conflict_the_history_brings_to_constant_velocity(
+    tmp_path: Path,
+) -> None:
+    # A head-on pair whose constant-velocity futures collide and whose predictions (a
+    # V-LSTM's, random weights) are pulled short of each other: a scorer of the
+    # predicted+cv pairs that judges every conflict real predicts both at constant
+    # velocity, colliding; with none, they stay as predicted.
+    from cftraj.models.components.conflicts import ConflictScorer, constant_velocity
+
+    hist = np.stack(
+        [np.stack([np.arange(4) * 0.4 - 2.4, np.full(4, -0.05)], 1),
+         np.stack([2.4 - np.arange(4) * 0.4, np.full(4, 0.05)], 1)]
+    )  # fmt: skip
+    batch = batch_from_rows(hist, [2], n_fut=4)
+    vel = torch.tensor([[1.0, 0.0], [-1.0, 0.0]])[:, None].expand(-1, 4, -1)
+    batch = dataclasses.replace(batch, hist_vel=vel.contiguous())
+    model = build_model("v-lstm", {"hidden_dim": 8}, CTX)
+    model.eval()
+    mean = model.predict(batch).mean
+    # Pulled back towards the last positions: the predictions do not meet.
+    mean = batch.hist[:, -1:] + 0.1 * (mean - batch.hist[:, -1:])
+    cv = constant_velocity(batch)
+    assert sample_collisions(batch, cv[:, None], DISCS).all()
+    scorer = ConflictScorer(hidden=2, pairs="predicted+cv")
+    with torch.no_grad():
+        for param in scorer.parameters():
+            param.zero_()
+        scorer.net[2].bias.fill_(5.0)  # every conflict real
+    scorer.save(tmp_path / "scorer.safetensors")
+    update(model, refine_steps=100, refine_keep=str(tmp_path / "scorer.safetensors"))
+    out = model.refine(batch, _output(mean))
+    torch.testing.assert_close(out.mean, cv)
+    torch.testing.assert_close(out.gaussian[..., :2], cv)
+    assert sample_collisions(batch, out.mean[:, None], DISCS).all()
+    update(model, refine_keep="")
+    torch.testing.assert_close(model.refine(batch, _output(mean)).mean, mean)
+
+
+def _output(mean: torch.Tensor):
+    """A model output of means ``mean`` with unit spreads."""
+    from cftraj.models.learned import ModelOutput
+
+    spread = torch.ones_like(mean)
+    gaussian = torch.cat([mean, spread, torch.zeros_like(mean[..., :1])], dim=-1)
+    return ModelOutput(mean=mean, gaussian=gaussian)
+
+
 def test_refine_keep_is_checked_as_a_setting(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="refine_keep needs refine_steps > 0"):
         SamplingConfig(refine_keep=str(tmp_path))

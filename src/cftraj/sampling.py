@@ -107,7 +107,9 @@ class SamplingConfig:
             (:class:`~cftraj.models.components.conflicts.ConflictScorer`): the rows of a
             colliding pair of the means it judges a real conflict are left as
             predicted by the refinement, in the means and in every refined joint sample
-            ("": none).
+            ("": none).  A scorer of the ``predicted+cv`` pairs also judges the pairs
+            whose constant-velocity futures collide; the rows of those it keeps that
+            the means do not bring together are predicted at constant velocity.
         refine_keep_at: the scorer's probability from which a conflict is kept.
     """
 

@@ -39,8 +39,9 @@ from cftraj.models.components import (
     build_pooling,
     choose_joint,
     coherent_samples,
+    constant_velocity,
     grid_pairs,
-    kept_rows,
+    judge_conflicts,
     last_heading,
     last_position,
     nce_locations,
@@ -297,7 +298,7 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         if sc.refine_steps > 0:
             assert out.gaussian is not None
             geometry = self.collision_geometry("refinement")
-            kept = self.kept_conflicts(batch, out.gaussian[..., :2], geometry)
+            kept, out = self.kept_conflicts(batch, out, geometry)
             out = self.refine_scene(batch, out, kept)
         if sc.samples > 0 and out.samples is None and out.gaussian is not None:
             around = (network if sc.mean == "network" else out).gaussian
@@ -363,17 +364,26 @@ class SocialLSTM(FramedModel, LearnedPredictor):
         return ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
 
     def kept_conflicts(
-        self, batch: SceneBatch, mean: Tensor, geometry: CollisionGeometry
-    ) -> Tensor | None:
-        """``(N,)`` bool, the rows of the colliding pairs of ``mean`` that the sampling
-        config's ``refine_keep`` scorer judges real (None without one)."""
+        self, batch: SceneBatch, out: ModelOutput, geometry: CollisionGeometry
+    ) -> tuple[Tensor | None, ModelOutput]:
+        """``(N,)`` bool, the rows of the conflicts of ``out``'s means that the sampling
+        config's ``refine_keep`` scorer judges real (None without one), and ``out``
+        with the rows it commits to a conflict predicted at constant velocity, their
+        spreads kept (:func:`~cftraj.models.components.conflicts.judge_conflicts`)."""
         sc = self.sampling
         if not sc.refine_keep:
-            return None
+            return None, out
         if self._scorer is None or self._scorer[0] != sc.refine_keep:
             self._scorer = (sc.refine_keep, ConflictScorer.load(sc.refine_keep))
-        scorer = self._scorer[1].to(mean.device)
-        return kept_rows(batch, mean.detach(), geometry, scorer, sc.refine_keep_at)
+        assert out.gaussian is not None
+        scorer = self._scorer[1].to(out.gaussian.device)
+        mean = out.gaussian[..., :2].detach()
+        kept, committed = judge_conflicts(batch, mean, geometry, scorer, sc.refine_keep_at)
+        if bool(committed.any()):
+            mean = torch.where(committed[:, None, None], constant_velocity(batch).to(mean), mean)
+            gaussian = torch.cat([mean, out.gaussian[..., 2:]], dim=-1)
+            out = ModelOutput(mean=mean, gaussian=gaussian, samples=out.samples, aux=out.aux)
+        return kept, out
 
     def select_joint(self, batch: SceneBatch, out: ModelOutput) -> ModelOutput:
         """The window's joint sample with the best likelihood less the collision cost

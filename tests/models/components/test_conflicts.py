@@ -19,8 +19,11 @@ from cftraj.models.components import refine_apart
 from cftraj.models.components.conflicts import (
     FEATURES,
     ConflictScorer,
+    candidate_pairs,
     colliding_pairs,
+    constant_velocity,
     fit_scorer,
+    judge_conflicts,
     kept_rows,
     pair_features,
     pair_labels,
@@ -142,9 +145,9 @@ def test_files_that_are_not_scorers_are_refused_by_name(tmp_path) -> None:
         ConflictScorer.load(good)
 
 
-def _constant(p: float) -> ConflictScorer:
-    """A scorer that gives every pair probability ``p``."""
-    scorer = ConflictScorer(hidden=2)
+def _constant(p: float, pairs: str = "predicted") -> ConflictScorer:
+    """A scorer of ``pairs`` that gives every pair probability ``p``."""
+    scorer = ConflictScorer(hidden=2, pairs=pairs)
     with torch.no_grad():
         for param in scorer.parameters():
             param.zero_()
@@ -180,3 +183,79 @@ def test_the_joint_samples_keep_the_same_conflicts() -> None:
     for k in range(2):
         after = batch_collisions(batch, refined[:, k], DISCS)["pred_pred"]
         assert after.tolist() == [True, True, False, False]
+
+
+def _braking_scene():
+    """Window 0: two head-on pairs, the first (rows 0, 1) predicted to collide, the
+    second (rows 2, 3) predicted to stop short of each other though their history
+    brings them together; row 4 alone. Window 1: a row of its own.
+    Returns the batch, its Gaussians and the predicted means."""
+    last = [(0.0, -0.1), (6.0, 0.1), (0.0, 30.0), (6.0, 30.2), (0.0, 60.0), (0.0, 0.0)]
+    step = [(1.0, 0.0), (-1.0, 0.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (1.0, 0.0)]
+    batch, g = _scene(last, step, [5, 1])
+    mean = g[..., :2].clone()
+    # Rows 2 and 3 brake at once: each moves only 0.1 m per step.
+    k = torch.arange(1, mean.shape[1] + 1, dtype=torch.float32)[:, None]
+    mean[2] = torch.tensor([0.0, 30.0]) + 0.1 * k * torch.tensor([1.0, 0.0])
+    mean[3] = torch.tensor([6.0, 30.2]) - 0.1 * k * torch.tensor([1.0, 0.0])
+    return batch, torch.cat([mean, g[..., 2:]], dim=-1), mean
+
+
+def test_candidate_pairs_add_the_pairs_constant_velocity_brings_together() -> None:
+    batch, _, mean = _braking_scene()
+    n_fut = mean.shape[1]
+    cv = constant_velocity(batch)
+    torch.testing.assert_close(cv, batch.fut)  # _scene's futures are constant velocity
+    pi, pj, first = candidate_pairs(batch, mean, DISCS, "predicted")
+    assert list(zip(pi.tolist(), pj.tolist(), strict=True)) == [(0, 1)]
+    pi, pj, first = candidate_pairs(batch, mean, DISCS, "predicted+cv")
+    got = list(zip(pi.tolist(), pj.tolist(), strict=True))
+    # The union of the two direct loops, each pair once, sorted.
+    direct = _direct_pairs(mean, batch.window, 0.3) | _direct_pairs(cv, batch.window, 0.3)
+    assert got == sorted(direct) == [(0, 1), (2, 3)]
+    # The predicted pair keeps its first step; the other never collides as predicted.
+    own = colliding_pairs(batch, mean, DISCS)[2]
+    assert first.tolist() == [int(own[0]), n_fut]
+    with pytest.raises(ValueError, match="unknown conflict pairs 'cv'"):
+        candidate_pairs(batch, mean, DISCS, "cv")
+
+
+def test_judged_conflicts_commit_only_the_pairs_the_prediction_does_not_hold() -> None:
+    batch, g, mean = _braking_scene()
+    sure = _constant(0.9, "predicted+cv")
+    kept, committed = judge_conflicts(batch, mean, DISCS, sure, 0.5)
+    assert kept.tolist() == [True, True, True, True, False, False]
+    assert committed.tolist() == [False, False, True, True, False, False]
+    # A scorer of the predicted pairs never commits; one sure of nothing keeps nothing.
+    kept, committed = judge_conflicts(batch, mean, DISCS, _constant(0.9), 0.5)
+    assert kept.tolist() == [True, True, False, False, False, False] and not committed.any()
+    kept, committed = judge_conflicts(batch, mean, DISCS, _constant(0.1, "predicted+cv"), 0.5)
+    assert not kept.any() and not committed.any()
+    # Committed rows at constant velocity collide, and the refinement leaves them so
+    # while it separates nothing else here.
+    kept, committed = judge_conflicts(batch, mean, DISCS, sure, 0.5)
+    committed_mean = torch.where(committed[:, None, None], constant_velocity(batch), mean)
+    gaussian = torch.cat([committed_mean, g[..., 2:]], dim=-1)
+    refined = refine_apart(batch, gaussian, DISCS, steps=40, kept=kept)
+    hit = batch_collisions(batch, refined, DISCS)["pred_pred"]
+    assert hit.tolist() == [True, True, True, True, False, False]
+
+
+def test_a_scorers_pairs_round_trip_and_older_files_judge_the_predicted(tmp_path) -> None:
+    path = tmp_path / "cv.safetensors"
+    _constant(0.9, "predicted+cv").save(path)
+    assert ConflictScorer.load(path).pairs == "predicted+cv"
+    from safetensors import safe_open
+
+    with safe_open(str(path), "pt") as f:
+        meta = dict(f.metadata())
+        state = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+    old = tmp_path / "old.safetensors"
+    save_file(state, str(old), metadata={k: v for k, v in meta.items() if k != "pairs"})
+    assert ConflictScorer.load(old).pairs == "predicted"
+    bad = tmp_path / "bad.safetensors"
+    save_file(state, str(bad), metadata={**meta, "pairs": "everything"})
+    with pytest.raises(ValueError, match="bad.safetensors: unknown conflict pairs 'everything'"):
+        ConflictScorer.load(bad)
+    with pytest.raises(ValueError, match="unknown conflict pairs"):
+        ConflictScorer(pairs="everything")

@@ -2,7 +2,12 @@
 pooling, decoder, augmentation."""
 
 from cftraj.models.components.augment import AugmentConfig, augment_batch, augmented_forward
-from cftraj.models.components.conflicts import ConflictScorer, kept_rows
+from cftraj.models.components.conflicts import (
+    ConflictScorer,
+    constant_velocity,
+    judge_conflicts,
+    kept_rows,
+)
 from cftraj.models.components.decoder import (
     RHO_SCALE,
     SIGMA_FLOOR,
@@ -104,6 +109,8 @@ __all__ = [
     "polar_samples",
     "refine_apart",
     "ConflictScorer",
+    "constant_velocity",
+    "judge_conflicts",
     "kept_rows",
     "overlap_geometry",
     "covariances",

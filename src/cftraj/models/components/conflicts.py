@@ -15,12 +15,24 @@ The scorer is a small network (two layers over standardised features) fitted by
 :func:`fit_scorer` on the colliding pairs of a training part, labelled by the ground
 truth (:func:`pair_labels`), and saved as safetensors with its feature names
 (:meth:`ConflictScorer.save`, :meth:`ConflictScorer.load`).
+
+A scorer judges the pairs of one of two :data:`PAIRS` sets, fixed when it is fitted:
+
+* ``predicted``: the pairs whose predicted futures collide.  A conflict it keeps is one
+  the prediction already holds, so it can keep no more of the true collisions than the
+  prediction foresees.
+* ``predicted+cv``: those and the pairs whose constant-velocity futures collide (the
+  history's own extrapolation: two agents that go on as they are meet).  A pair kept
+  whose predicted futures do not collide is *committed*: both rows are predicted as
+  going on at constant velocity (:func:`judge_conflicts`), the conflict their history
+  implies, and left so by the refinement.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 from torch import Tensor, nn
@@ -36,9 +48,14 @@ from cftraj.models.components.joint import sample_collisions
 
 __all__ = [
     "FEATURES",
+    "PAIRS",
     "ConflictScorer",
+    "Conflicts",
+    "candidate_pairs",
     "colliding_pairs",
+    "constant_velocity",
     "fit_scorer",
+    "judge_conflicts",
     "kept_rows",
     "pair_features",
     "pair_first_step",
@@ -63,7 +80,17 @@ FEATURES: tuple[str, ...] = (
     "cv_collides",
 )
 
+#: The pairs a scorer judges (see the module docstring).
+PAIRS: tuple[str, ...] = ("predicted", "predicted+cv")
+
 _KIND = "cftraj-conflict-scorer"
+
+
+def constant_velocity(batch: SceneBatch) -> Tensor:
+    """``(N, F, 2)`` each row going on at its last observed velocity, metres."""
+    p, v = batch.hist[:, -1], batch.hist_vel[:, -1]
+    steps = torch.arange(1, batch.fut.shape[1] + 1, dtype=p.dtype, device=p.device) * batch.dt
+    return p[:, None] + v[:, None] * steps[None, :, None]
 
 
 def pair_first_step(
@@ -120,6 +147,31 @@ def colliding_pairs(
     return pi[keep], pj[keep], first[keep]
 
 
+def candidate_pairs(
+    batch: SceneBatch, traj: Tensor, geometry: CollisionGeometry, pairs: str = "predicted"
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The pairs of one window a scorer of ``pairs`` (:data:`PAIRS`) judges:
+    ``(pi, pj, first)``, ``pi < pj``, sorted, ``first`` the step at which the predicted
+    futures ``traj`` ``(N, F, 2)`` first collide (``F`` where they never do: a pair
+    only constant velocity's futures bring together)."""
+    if pairs not in PAIRS:
+        raise ValueError(f"unknown conflict pairs {pairs!r}; known: {', '.join(PAIRS)}")
+    pi, pj, first = colliding_pairs(batch, traj, geometry)
+    if pairs == "predicted":
+        return pi, pj, first
+    ci, cj, _ = colliding_pairs(batch, constant_velocity(batch), geometry)
+    n = batch.num_rows
+    key = torch.cat([pi * n + pj, ci * n + cj])
+    firsts = torch.cat([first, torch.full_like(ci, traj.shape[1])])
+    # One entry per pair, the predicted one where both sets hold it.
+    order = torch.argsort(key * (traj.shape[1] + 1) + firsts)
+    key, firsts = key[order], firsts[order]
+    fresh = torch.ones_like(key, dtype=torch.bool)
+    fresh[1:] = key[1:] != key[:-1]
+    key, firsts = key[fresh], firsts[fresh]
+    return key // n, key % n, firsts
+
+
 def _last_heading(batch: SceneBatch) -> Tensor:
     """``(N,)`` radians, each row's heading at its last observed step."""
     return headings_from_motion(batch.hist, batch.hist_valid)[:, -1]
@@ -145,8 +197,7 @@ def pair_features(
     first collide at step ``first`` (:data:`FEATURES`; metres, seconds, radians)."""
     n_fut = batch.fut.shape[1]
     p, v = batch.hist[:, -1], batch.hist_vel[:, -1]
-    steps = torch.arange(1, n_fut + 1, dtype=p.dtype, device=p.device) * batch.dt
-    cv = p[:, None] + v[:, None] * steps[None, :, None]
+    cv = constant_velocity(batch)
     h0 = _last_heading(batch)
     cv_first = pair_first_step(batch, cv, pi, pj, geometry, heading0=h0)
     dp, dv = p[pj] - p[pi], v[pj] - v[pi]
@@ -174,12 +225,18 @@ def pair_labels(batch: SceneBatch, pi: Tensor, pj: Tensor, geometry: CollisionGe
 
 
 class ConflictScorer(nn.Module):
-    """The probability that a pair whose predicted futures collide truly collides, from
-    its :func:`pair_features` (standardised by the training pairs' mean and spread)."""
+    """The probability that a pair of its :data:`PAIRS` set (``pairs``) truly collides,
+    from its :func:`pair_features` (standardised by the training pairs' mean and
+    spread)."""
 
-    def __init__(self, hidden: int = 32, features: tuple[str, ...] = FEATURES) -> None:
+    def __init__(
+        self, hidden: int = 32, features: tuple[str, ...] = FEATURES, pairs: str = "predicted"
+    ) -> None:
         super().__init__()
+        if pairs not in PAIRS:
+            raise ValueError(f"unknown conflict pairs {pairs!r}; known: {', '.join(PAIRS)}")
         self.features = tuple(features)
+        self.pairs = pairs
         d = len(self.features)
         self.register_buffer("mean", torch.zeros(d))
         self.register_buffer("std", torch.ones(d))
@@ -198,7 +255,7 @@ class ConflictScorer(nn.Module):
         from safetensors.torch import save_file
 
         meta = {"kind": _KIND, "features": json.dumps(list(self.features)),
-                "hidden": str(self.net[0].out_features)}  # fmt: skip
+                "hidden": str(self.net[0].out_features), "pairs": self.pairs}  # fmt: skip
         state = {k: v.detach().contiguous() for k, v in self.state_dict().items()}
         save_file(state, str(path), metadata=meta)
 
@@ -229,7 +286,11 @@ class ConflictScorer(nn.Module):
                 f"{path}: its features {', '.join(features)} are not this version's "
                 f"({', '.join(FEATURES)}); fit it again"
             )
-        scorer = cls(int(meta.get("hidden", 0)) or 1, features)
+        pairs = meta.get("pairs", "predicted")  # files of before the choice: predicted
+        if pairs not in PAIRS:
+            known = ", ".join(PAIRS)
+            raise ValueError(f"{path}: unknown conflict pairs {pairs!r} (known: {known})")
+        scorer = cls(int(meta.get("hidden", 0)) or 1, features, pairs)
         try:
             scorer.load_state_dict(state)
         except RuntimeError as exc:  # tensors missing or of other shapes
@@ -239,10 +300,11 @@ class ConflictScorer(nn.Module):
 
 def fit_scorer(
     x: Tensor, y: Tensor, *, hidden: int = 32, steps: int = 1500, lr: float = 0.01,
-    weight_decay: float = 1e-3, seed: int = 0,
+    weight_decay: float = 1e-3, seed: int = 0, pairs: str = "predicted",
 ) -> ConflictScorer:  # fmt: skip
-    """A :class:`ConflictScorer` fitted to pairs ``x`` ``(P, D)`` and their labels ``y``
-    ``(P,)`` bool by full-batch Adam on the binary cross-entropy.
+    """A :class:`ConflictScorer` of the ``pairs`` set fitted to pairs ``x`` ``(P, D)``
+    (of that set, :func:`candidate_pairs`) and their labels ``y`` ``(P,)`` bool by
+    full-batch Adam on the binary cross-entropy.
 
     Raises:
         ValueError: where the pairs hold no true or no false conflict.
@@ -254,7 +316,7 @@ def fit_scorer(
             f"not; got {int(y.sum())} of {y.numel()} truly colliding"
         )
     torch.manual_seed(seed)
-    scorer = ConflictScorer(hidden)
+    scorer = ConflictScorer(hidden, pairs=pairs)
     x = x.to(torch.float32)
     scorer.mean.copy_(x.mean(0))
     scorer.std.copy_(x.std(0).clamp_min(1e-6))
@@ -268,18 +330,45 @@ def fit_scorer(
     return scorer.eval()
 
 
+class Conflicts(NamedTuple):
+    """What :func:`judge_conflicts` decides for the rows of a batch, each ``(N,)`` bool."""
+
+    kept: Tensor
+    """Rows of a conflict judged real, left as they are by the refinement."""
+    committed: Tensor
+    """Those of them to predict at constant velocity (a kept pair whose predicted
+    futures do not collide; never a row of a kept pair whose do)."""
+
+
+def judge_conflicts(
+    batch: SceneBatch, traj: Tensor, geometry: CollisionGeometry, scorer: ConflictScorer,
+    threshold: float,
+) -> Conflicts:  # fmt: skip
+    """The rows of the pairs of ``scorer``'s set (:func:`candidate_pairs` of ``traj``
+    ``(N, F, 2)``) that it gives a probability of at least ``threshold`` of truly
+    colliding."""
+    kept = torch.zeros(batch.num_rows, dtype=torch.bool, device=traj.device)
+    committed = kept.clone()
+    pi, pj, first = candidate_pairs(batch, traj, geometry, scorer.pairs)
+    if pi.numel() == 0:
+        return Conflicts(kept, committed)
+    with torch.no_grad():
+        real = scorer(pair_features(batch, pi, pj, first, geometry).float()) >= threshold
+    predicted = first < traj.shape[1]
+    for mask, out in ((real, kept), (real & ~predicted, committed)):
+        out[pi[mask]] = True
+        out[pj[mask]] = True
+    held = torch.zeros_like(kept)  # rows of a kept pair the prediction already holds
+    held[pi[real & predicted]] = True
+    held[pj[real & predicted]] = True
+    return Conflicts(kept, committed & ~held)
+
+
 def kept_rows(
     batch: SceneBatch, traj: Tensor, geometry: CollisionGeometry, scorer: ConflictScorer,
     threshold: float,
 ) -> Tensor:  # fmt: skip
-    """``(N,)`` bool: the rows of a colliding pair of ``traj`` ``(N, F, 2)`` that
-    ``scorer`` gives a probability of at least ``threshold`` of truly colliding."""
-    keep = torch.zeros(batch.num_rows, dtype=torch.bool, device=traj.device)
-    pi, pj, first = colliding_pairs(batch, traj, geometry)
-    if pi.numel() == 0:
-        return keep
-    with torch.no_grad():
-        real = scorer(pair_features(batch, pi, pj, first, geometry).float()) >= threshold
-    keep[pi[real]] = True
-    keep[pj[real]] = True
-    return keep
+    """``(N,)`` bool: the rows of the pairs of ``scorer``'s set that it gives a
+    probability of at least ``threshold`` of truly colliding (:func:`judge_conflicts`'
+    ``kept``)."""
+    return judge_conflicts(batch, traj, geometry, scorer, threshold).kept
