@@ -22,9 +22,12 @@ part of the flagship contributes:
   samples for best-of-K refined as well (``samples %``);
 * ``gail-gru``, ``ps-gail``: the packaged imitation policies, rolled out (for the
   ``packaged`` source only);
-* with ``--scorer FILE`` (a conflict scorer, ``benchmarks/studies/conflict_scorer.py``):
-  ``cf-lstm + joint + refine, scored conflicts kept``, the selection, then the
-  refinement, leaving the pairs the scorer gives at least ``--scorer-at`` as predicted.
+* with ``--scorer FILE ...`` (conflict scorers, ``benchmarks/studies/conflict_scorer.py``):
+  ``cf-lstm + joint + refine, scored conflicts kept (p ≥ P)``, the selection, then the
+  refinement, leaving the pairs the scorer gives at least ``--scorer-at`` P as predicted;
+  a scorer of the ``predicted+cv`` pairs gives ``..., scored conflicts kept or
+  committed``: the pairs it keeps whose predicted futures do not collide are predicted
+  at constant velocity.
 
 A source is ``packaged`` (the packaged weights, the default) or a folder holding the run
 folders ``cs-lstm/`` and ``cf-lstm/`` of one training seed.
@@ -58,6 +61,7 @@ from cftraj.bench.tables import parse_table, write_table
 from cftraj.bench.unseen import JsonCache, weights_digest
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import get_predictor, load_predictor
+from cftraj.models.components.conflicts import ConflictScorer
 from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
@@ -108,9 +112,13 @@ def load(variant: Variant, source: str) -> object:
 
 def scored(path: Path, at: float) -> Variant:
     """The selection, then the refinement sparing the conflicts the scorer at ``path``
-    judges real (probability at least ``at``)."""
+    judges real (probability at least ``at``), committing those of its ``predicted+cv``
+    pairs that the prediction does not hold."""
     keep = {"refine_keep": str(path), "refine_keep_at": at}
-    return Variant("cf-lstm + joint + refine, scored conflicts kept", "cf-lstm", {**REFINE, **keep})
+    label = "cf-lstm + joint + refine, scored conflicts kept"
+    if ConflictScorer.load(path).pairs != "predicted":
+        label += " or committed"
+    return Variant(f"{label} (p ≥ {at:g})", "cf-lstm", {**REFINE, **keep})
 
 
 def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:
@@ -145,14 +153,25 @@ def main() -> None:
     ap.add_argument(
         "--scorer",
         type=Path,
-        default=None,
-        help="a conflict scorer file: adds the variant that keeps its conflicts",
+        nargs="+",
+        default=[],
+        help="conflict scorer files: each adds the variant that keeps its conflicts",
     )
     ap.add_argument(
         "--scorer-at",
         type=float,
-        default=0.4,
-        help="the scorer's probability from which a conflict is kept (0.4)",
+        nargs="+",
+        default=[0.4],
+        help="each scorer's probability from which a conflict is kept (one for all, or "
+        "one per scorer; 0.4)",
+    )
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="LABEL",
+        help="evaluate only these variants (their labels, e.g. cv cs-lstm cf-lstm; the "
+        "--scorer variants are always evaluated)",
     )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--part", choices=("test", "val"), default="test")
@@ -162,11 +181,19 @@ def main() -> None:
         for model in ("cs-lstm", "cf-lstm"):
             if source != PACKAGED and not (Path(source) / model).is_dir():
                 raise SystemExit(f"{source}: no run folder {model}/ (see --help)")
-    variants = list(VARIANTS)
-    if args.scorer is not None:
-        if not args.scorer.is_file():
-            raise SystemExit(f"{args.scorer}: no such conflict scorer file")
-        variants.insert(len(VARIANTS) - len(PACKAGED_ONLY), scored(args.scorer, args.scorer_at))
+    labels = [v.label for v in VARIANTS]
+    unknown = sorted(set(args.only or ()) - set(labels))
+    if unknown:
+        raise SystemExit(f"--only: no variant {', '.join(unknown)} (known: {', '.join(labels)})")
+    variants = [v for v in VARIANTS if args.only is None or v.label in args.only]
+    at = args.scorer_at * len(args.scorer) if len(args.scorer_at) == 1 else args.scorer_at
+    if len(at) != len(args.scorer):
+        raise SystemExit(f"--scorer-at: give one threshold or one per scorer ({len(args.scorer)})")
+    for scorer, threshold in zip(args.scorer, at, strict=True):
+        if not scorer.is_file():
+            raise SystemExit(f"{scorer}: no such conflict scorer file")
+        tail = sum(v.model in PACKAGED_ONLY for v in variants)
+        variants.insert(len(variants) - tail, scored(scorer, threshold))
     cache = JsonCache(args.cache)
     datasets = []
     for data_dir in args.data_dir:
@@ -199,8 +226,10 @@ def main() -> None:
     command = "python benchmarks/studies/collisions.py " + " ".join(
         ["--data-dir", *(d.name for d in args.data_dir), "--runs", *args.runs, "--part",
          args.part]
-        + ([] if args.scorer is None else ["--scorer", args.scorer.name, "--scorer-at",
-                                           str(args.scorer_at)])
+        + ([] if args.only is None else ["--only", *(repr(x) if " " in x else x
+                                                     for x in args.only)])
+        + ([] if not args.scorer else ["--scorer", *(f.name for f in args.scorer),
+                                       "--scorer-at", *map(str, args.scorer_at)])
     )  # fmt: skip
     results = {"part": args.part, "runs": args.runs, "datasets": datasets, "command": command}
     text = render(results)

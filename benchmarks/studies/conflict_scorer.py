@@ -1,12 +1,15 @@
 """Fit the conflict scorer that tells the refinement which predicted collisions are real.
 
     python benchmarks/studies/conflict_scorer.py --data-dir syn_s0 [syn_s1 ...] \
-        --out conflicts.safetensors [--model cf-lstm] [--part train] [--force]
+        --out conflicts.safetensors [--model cf-lstm] [--part train] \
+        [--pairs predicted|predicted+cv] [--force]
 
-Predicts every window of each dataset's ``--part`` (the training part by default) with
-the packaged ``--model`` as it is packaged (the flagship: with its joint selection),
-gathers every pair of one window whose predicted futures collide with each other
-(:func:`cftraj.models.components.conflicts.colliding_pairs`), labels it by whether the
+Predicts every window of each dataset's ``--part`` (the training part by default;
+``all``: its training, validation and test parts, for datasets the model was not
+trained on) with the packaged ``--model`` as it is packaged (the flagship: with its
+joint selection), gathers every pair of one window whose predicted futures collide with
+each other, and with ``--pairs predicted+cv`` those whose constant-velocity futures do
+(:func:`cftraj.models.components.conflicts.candidate_pairs`), labels it by whether the
 pair's true futures collide, and fits a
 :class:`~cftraj.models.components.conflicts.ConflictScorer` to those pairs.  Prints the
 pairs and true conflicts of each dataset and, on the training pairs, how many true
@@ -39,7 +42,9 @@ from cftraj.evaluate import iter_batches, set_sample_fields
 from cftraj.io import atomic_path
 from cftraj.models import get_predictor
 from cftraj.models.components.conflicts import (
-    colliding_pairs,
+    PAIRS,
+    ConflictScorer,
+    candidate_pairs,
     fit_scorer,
     pair_features,
     pair_labels,
@@ -47,17 +52,19 @@ from cftraj.models.components.conflicts import (
 from cftraj.progress import progress_bar
 
 THRESHOLDS = (0.5, 0.3, 0.2, 0.1, 0.05)
+PARTS = ("train", "val", "test")
 
 
 def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]:
     """Per validation dataset, the rows of :func:`seed_table`, labelled by variant."""
+    committed = "" if ConflictScorer.load(scorer_file).pairs == "predicted" else " or committed"
     variants = [
         ("cv", "cv", {}),
         ("cs-lstm", "cs-lstm", {}),
         ("cf-lstm", "cf-lstm", {}),
         ("cf-lstm + joint + refine after 1 s", "cf-lstm", REFINE_AFTER_1S),
     ] + [
-        (f"cf-lstm + joint + refine, conflicts p ≥ {t} kept", "cf-lstm",
+        (f"cf-lstm + joint + refine, conflicts p ≥ {t} kept{committed}", "cf-lstm",
          {**REFINE, "refine_keep": str(scorer_file), "refine_keep_at": t})
         for t in at
     ]  # fmt: skip
@@ -78,21 +85,22 @@ def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]
     return per_dir
 
 
-def gather(predictor, data_dir: Path, part: str, batch_size: int):
-    """Features ``(P, D)`` and labels ``(P,)`` of the colliding pairs of one dataset."""
+def gather(predictor, data_dir: Path, part: str, batch_size: int, pairs: str = "predicted"):
+    """Features ``(P, D)`` and labels ``(P,)`` of the candidate pairs of one dataset."""
     info = get_dataset("synthetic")
     geometry = info.collision
     xs, ys = [], []
     for split in info.splits:
-        ws = info.load(data_dir, split, part)
-        with progress_bar(f"{data_dir.name} {split}", ws.num_windows) as advance:
-            for batch in iter_batches(ws, batch_size):
-                with torch.no_grad():
-                    mean = predictor.predict(batch).mean
-                pi, pj, first = colliding_pairs(batch, mean, geometry)
-                xs.append(pair_features(batch, pi, pj, first, geometry))
-                ys.append(pair_labels(batch, pi, pj, geometry))
-                advance(batch.num_windows)
+        for one in PARTS if part == "all" else (part,):
+            ws = info.load(data_dir, split, one)
+            with progress_bar(f"{data_dir.name} {split} {one}", ws.num_windows) as advance:
+                for batch in iter_batches(ws, batch_size):
+                    with torch.no_grad():
+                        mean = predictor.predict(batch).mean
+                    pi, pj, first = candidate_pairs(batch, mean, geometry, pairs)
+                    xs.append(pair_features(batch, pi, pj, first, geometry))
+                    ys.append(pair_labels(batch, pi, pj, geometry))
+                    advance(batch.num_windows)
     return torch.cat(xs), torch.cat(ys)
 
 
@@ -108,7 +116,14 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="a sampling setting of the model changed (as cftraj evaluate's)",
     )
-    ap.add_argument("--part", default="train", choices=("train", "val", "test"))
+    ap.add_argument("--part", default="train", choices=(*PARTS, "all"))
+    ap.add_argument(
+        "--pairs",
+        default="predicted",
+        choices=PAIRS,
+        help="the pairs judged: those whose predicted futures collide, or those and the "
+        "ones whose constant-velocity futures do (default predicted)",
+    )
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
@@ -132,13 +147,13 @@ def main() -> None:
     for data_dir in args.data_dir:
         if not (data_dir / "manifest.json").is_file():
             raise SystemExit(f"{data_dir}: not a cftraj simulate folder (no manifest.json)")
-        x, y = gather(predictor, data_dir, args.part, args.batch_size)
-        print(f"{data_dir}: {len(y):,} colliding pairs, {int(y.sum()):,} of them truly "
+        x, y = gather(predictor, data_dir, args.part, args.batch_size, args.pairs)
+        print(f"{data_dir}: {len(y):,} candidate pairs, {int(y.sum()):,} of them truly "
               "colliding", flush=True)  # fmt: skip
         xs.append(x)
         ys.append(y)
     x, y = torch.cat(xs), torch.cat(ys)
-    scorer = fit_scorer(x, y, seed=args.seed)
+    scorer = fit_scorer(x, y, seed=args.seed, pairs=args.pairs)
     with torch.no_grad():
         p = scorer(x.float())
     print(f"fitted on {len(y):,} pairs, {int(y.sum()):,} truly colliding")
@@ -153,6 +168,8 @@ def main() -> None:
     command = " ".join(
         ["python benchmarks/studies/conflict_scorer.py --data-dir",
          *(d.name for d in args.data_dir), "--out", args.out.name]
+        + (["--part", args.part] if args.part != "train" else [])
+        + (["--pairs", args.pairs] if args.pairs != "predicted" else [])
         + (["--val-dir", *(d.name for d in args.val_dir), "--at", *map(str, args.at)]
            if args.val_dir else [])
     )  # fmt: skip

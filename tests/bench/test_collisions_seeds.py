@@ -52,12 +52,18 @@ def test_cache_key_follows_the_weights_and_the_settings() -> None:
 
 
 def test_a_scored_variants_key_follows_the_scorer_file_not_its_path(tmp_path) -> None:
+    from cftraj.models.components.conflicts import ConflictScorer
+
     a = torch.nn.Linear(2, 2)
     first, second = tmp_path / "a.safetensors", tmp_path / "b.safetensors"
-    first.write_bytes(b"scorer one")
-    second.write_bytes(b"scorer one")
+    torch.manual_seed(0)
+    ConflictScorer(hidden=2).save(first)
+    second.write_bytes(first.read_bytes())
     key = collisions.cache_key(collisions.scored(first, 0.4), a, "m")
     assert key == collisions.cache_key(collisions.scored(second, 0.4), a, "m")
     assert key != collisions.cache_key(collisions.scored(first, 0.3), a, "m")
-    second.write_bytes(b"scorer two")
+    ConflictScorer(hidden=2, pairs="predicted+cv").save(second)
     assert key != collisions.cache_key(collisions.scored(second, 0.4), a, "m")
+    # A scorer of the predicted+cv pairs names its variant for what it does.
+    assert collisions.scored(first, 0.4).label.endswith("scored conflicts kept (p ≥ 0.4)")
+    assert collisions.scored(second, 0.3).label.endswith("kept or committed (p ≥ 0.3)")
