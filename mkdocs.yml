@@ -52,6 +52,7 @@ nav:
   - Results:
       - Results: results.md
       - "Collisions on seeds 22-24": results/collisions-seeds-22-24.md
+      - "Committed conflicts on seeds 22-24": results/committed-conflicts-seeds-22-24.md
       - Speed: speed.md
       - Reliability: reliability.md
   - Reproducing: reproducing.md

@@ -170,8 +170,8 @@ def main() -> None:
         nargs="+",
         default=None,
         metavar="LABEL",
-        help="evaluate only these variants (their labels, e.g. cv cs-lstm cf-lstm; the "
-        "--scorer variants are always evaluated)",
+        help="evaluate only these variants (their labels, e.g. cf-lstm; cv, cs-lstm and "
+        "the --scorer variants are always evaluated)",
     )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--part", choices=("test", "val"), default="test")
@@ -185,7 +185,9 @@ def main() -> None:
     unknown = sorted(set(args.only or ()) - set(labels))
     if unknown:
         raise SystemExit(f"--only: no variant {', '.join(unknown)} (known: {', '.join(labels)})")
-    variants = [v for v in VARIANTS if args.only is None or v.label in args.only]
+    # cv and CS-LSTM always: the tables' ratios are to them.
+    only = None if args.only is None else {*args.only, "cv", "cs-lstm"}
+    variants = [v for v in VARIANTS if only is None or v.label in only]
     at = args.scorer_at * len(args.scorer) if len(args.scorer_at) == 1 else args.scorer_at
     if len(at) != len(args.scorer):
         raise SystemExit(f"--scorer-at: give one threshold or one per scorer ({len(args.scorer)})")
