@@ -29,16 +29,16 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 
 from cftraj.bench.collisions_page import REFINE, REFINE_AFTER_1S, averages, seed_table
-from cftraj.bench.tables import parse_table, write_table
+from cftraj.bench.tables import Table, parse_table, write_table
 from cftraj.config import parse_overrides
 from cftraj.data.registry import get_dataset
-from cftraj.evaluate import iter_batches, set_sample_fields
+from cftraj.evaluate import first_collisions, iter_batches, set_sample_fields
 from cftraj.io import atomic_path
 from cftraj.models import get_predictor
 from cftraj.models.components.conflicts import (
@@ -85,11 +85,26 @@ def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]
     return per_dir
 
 
-def gather(predictor, data_dir: Path, part: str, batch_size: int, pairs: str = "predicted"):
-    """Features ``(P, D)`` and labels ``(P,)`` of the candidate pairs of one dataset."""
+@dataclass(frozen=True)
+class Pairs:
+    """The candidate pairs of one dataset, and its rows that the recall counts."""
+
+    x: torch.Tensor  # (P, D) features
+    y: torch.Tensor  # (P,) bool, the pair's true futures collide
+    pi: torch.Tensor  # (P,) the pair's rows, indices into the dataset's rows
+    pj: torch.Tensor
+    focal: torch.Tensor  # (R,) bool, the evaluated rows
+    truly: torch.Tensor  # (R,) bool, the row's true future collides with another's
+
+
+def gather(
+    predictor, data_dir: Path, part: str, batch_size: int, pairs: str = "predicted"
+) -> Pairs:
+    """The candidate pairs of one dataset (every scenario of its ``part``)."""
     info = get_dataset("synthetic")
     geometry = info.collision
-    xs, ys = [], []
+    xs, ys, pis, pjs, focal, truly = [], [], [], [], [], []
+    offset = 0
     for split in info.splits:
         for one in PARTS if part == "all" else (part,):
             ws = info.load(data_dir, split, one)
@@ -100,8 +115,70 @@ def gather(predictor, data_dir: Path, part: str, batch_size: int, pairs: str = "
                     pi, pj, first = candidate_pairs(batch, mean, geometry, pairs)
                     xs.append(pair_features(batch, pi, pj, first, geometry))
                     ys.append(pair_labels(batch, pi, pj, geometry))
+                    pis.append(pi + offset)
+                    pjs.append(pj + offset)
+                    gt = first_collisions(batch, mean, geometry, ("gt",))["gt"]
+                    focal.append(batch.focal)
+                    truly.append(gt < mean.shape[1])
+                    offset += batch.num_rows
                     advance(batch.num_windows)
-    return torch.cat(xs), torch.cat(ys)
+    cat = torch.cat
+    return Pairs(cat(xs), cat(ys), cat(pis), cat(pjs), cat(focal), cat(truly))
+
+
+def best_recall(
+    sets: list[Pairs], scores: list[torch.Tensor], budgets: list[float], n_thresholds: int = 400
+) -> list[tuple[float, float, float]]:
+    """For each budget ``b``: ``(recall, kept %, threshold)``, the most recall, pooled over
+    ``sets``, that one threshold on ``scores`` (one per set's pairs; every score, or
+    ``n_thresholds`` of their quantiles where there are more) reaches while the
+    evaluated rows of the pairs it keeps are at most ``b`` times the truly colliding
+    ones.  Recall: of the truly colliding evaluated rows, the share in a kept pair; the
+    bound a refinement that keeps those pairs and separates the rest would reach."""
+    pooled = torch.cat(scores).double()
+    if pooled.numel() > n_thresholds:  # a grid of the scores' quantiles
+        pooled = torch.quantile(pooled, torch.linspace(0, 1, n_thresholds, dtype=torch.float64))
+    candidates = torch.cat([torch.unique(pooled), pooled.max()[None] + 1])
+    truly = sum(int((p.truly & p.focal).sum()) for p in sets)
+    rows = sum(int(p.focal.sum()) for p in sets)
+    curve = []
+    for t in candidates.tolist():
+        hit = kept = 0
+        for p, score in zip(sets, scores, strict=True):
+            keep = torch.zeros_like(p.focal)
+            k = score.double() >= t
+            keep[p.pi[k]] = True
+            keep[p.pj[k]] = True
+            kept += int((keep & p.focal).sum())
+            hit += int((keep & p.focal & p.truly).sum())
+        curve.append((hit / max(truly, 1), 100 * kept / max(rows, 1), kept, t))
+    out = []
+    for b in budgets:
+        ok = [c for c in curve if c[2] <= b * truly]
+        best = max(ok, key=lambda c: (c[0], -c[1]))
+        out.append((best[0], best[1], best[3]))
+    return out
+
+
+def cross_validate(sets: list[Pairs], names: list[str], pairs: str, seed: int) -> list[list[str]]:
+    """Each dataset scored by a scorer fitted on the others; :func:`best_recall`'s rows
+    at 1, 1.5 and 2 times the truly colliding rows."""
+    scores = []
+    for i, held in enumerate(sets):
+        rest = [p for j, p in enumerate(sets) if j != i]
+        scorer = fit_scorer(
+            torch.cat([p.x for p in rest]), torch.cat([p.y for p in rest]), seed=seed, pairs=pairs
+        )
+        with torch.no_grad():
+            scores.append(scorer(held.x.float()))
+        print(f"scored {names[i]} with a scorer fitted on the others", flush=True)
+    truth = 100 * sum(int((p.truly & p.focal).sum()) for p in sets)
+    truth /= sum(int(p.focal.sum()) for p in sets)
+    budgets = [1.0, 1.5, 2.0]
+    return [
+        [f"{b:g}×", f"{truth * b:.2f}", f"{kept:.2f}", f"{recall:.2f}"]
+        for b, (recall, kept, _) in zip(budgets, best_recall(sets, scores, budgets), strict=True)
+    ]
 
 
 def main() -> None:
@@ -137,17 +214,28 @@ def main() -> None:
     )
     ap.add_argument("--at", nargs="+", type=float, default=[0.2, 0.3, 0.4, 0.5])
     ap.add_argument("--table-out", type=Path, default=None, help="the comparison's table")
+    ap.add_argument(
+        "--cross-validate",
+        action="store_true",
+        help="also score each --data-dir dataset with a scorer fitted on the others and "
+        "print the most recall its kept pairs reach at 1, 1.5 and 2 times the truth's rate",
+    )
+    ap.add_argument("--cv-table-out", type=Path, default=None, help="that table's file")
     args = ap.parse_args()
+    if args.cross_validate and len(args.data_dir) < 2:
+        raise SystemExit("--cross-validate needs at least two --data-dir datasets")
     if args.out.exists() and not args.force:
         raise SystemExit(f"{args.out} exists; pass --force to replace it")
     torch.set_num_threads(args.threads)
     predictor = get_predictor(args.model, pretrained=True)
     set_sample_fields(predictor, parse_overrides(args.sample))
-    xs, ys = [], []
+    xs, ys, sets = [], [], []
     for data_dir in args.data_dir:
         if not (data_dir / "manifest.json").is_file():
             raise SystemExit(f"{data_dir}: not a cftraj simulate folder (no manifest.json)")
-        x, y = gather(predictor, data_dir, args.part, args.batch_size, args.pairs)
+        got = gather(predictor, data_dir, args.part, args.batch_size, args.pairs)
+        sets.append(got)
+        x, y = got.x, got.y
         print(f"{data_dir}: {len(y):,} candidate pairs, {int(y.sum()):,} of them truly "
               "colliding", flush=True)  # fmt: skip
         xs.append(x)
@@ -173,6 +261,23 @@ def main() -> None:
         + (["--val-dir", *(d.name for d in args.val_dir), "--at", *map(str, args.at)]
            if args.val_dir else [])
     )  # fmt: skip
+    if args.cross_validate:
+        names = [d.name for d in args.data_dir]
+        cv_command = command + " --cross-validate"
+        seeds = ", ".join(
+            str(json.loads((d / "manifest.json").read_text())["seed"]) for d in args.data_dir
+        )
+        cv_table = Table(
+            columns=("kept rows at most", "that is, % of the rows", "kept rows %", "recall"),
+            rows=tuple(map(tuple, cross_validate(sets, names, args.pairs, args.seed))),
+            align="rrrr",
+            about=f"{args.pairs} pairs of seeds {seeds} ({args.part} parts), each seed "
+            "scored by a scorer fitted on the others; the truth's rate pooled",
+            command=cv_command,
+        )
+        print(cv_table.markdown())
+        if args.cv_table_out is not None:
+            write_table(args.cv_table_out, cv_table)
     if args.val_dir:
         table = seed_table(validate(args.out, args.val_dir, args.at))
         print(table)
