@@ -86,8 +86,16 @@ PAIRS: tuple[str, ...] = ("predicted", "predicted+cv")
 _KIND = "cftraj-conflict-scorer"
 
 
+def _check_pairs(pairs: str, where: str = "") -> None:
+    """Raises ValueError, prefixed by ``where``, unless ``pairs`` is one of :data:`PAIRS`."""
+    if pairs not in PAIRS:
+        raise ValueError(f"{where}unknown conflict pairs {pairs!r} (known: {', '.join(PAIRS)})")
+
+
 def constant_velocity(batch: SceneBatch) -> Tensor:
-    """``(N, F, 2)`` each row going on at its last observed velocity, metres."""
+    """``(N, F, 2)`` each row going on at its last observed velocity (``hist_vel``),
+    metres: the extrapolation :data:`FEATURES`' ``cv_*`` describe.  The ``cv`` model
+    extrapolates the last displacement instead (``cv_offsets``)."""
     p, v = batch.hist[:, -1], batch.hist_vel[:, -1]
     steps = torch.arange(1, batch.fut.shape[1] + 1, dtype=p.dtype, device=p.device) * batch.dt
     return p[:, None] + v[:, None] * steps[None, :, None]
@@ -154,8 +162,7 @@ def candidate_pairs(
     ``(pi, pj, first)``, ``pi < pj``, sorted, ``first`` the step at which the predicted
     futures ``traj`` ``(N, F, 2)`` first collide (``F`` where they never do: a pair
     only constant velocity's futures bring together)."""
-    if pairs not in PAIRS:
-        raise ValueError(f"unknown conflict pairs {pairs!r}; known: {', '.join(PAIRS)}")
+    _check_pairs(pairs)
     pi, pj, first = colliding_pairs(batch, traj, geometry)
     if pairs == "predicted":
         return pi, pj, first
@@ -233,8 +240,7 @@ class ConflictScorer(nn.Module):
         self, hidden: int = 32, features: tuple[str, ...] = FEATURES, pairs: str = "predicted"
     ) -> None:
         super().__init__()
-        if pairs not in PAIRS:
-            raise ValueError(f"unknown conflict pairs {pairs!r}; known: {', '.join(PAIRS)}")
+        _check_pairs(pairs)
         self.features = tuple(features)
         self.pairs = pairs
         d = len(self.features)
@@ -287,9 +293,7 @@ class ConflictScorer(nn.Module):
                 f"({', '.join(FEATURES)}); fit it again"
             )
         pairs = meta.get("pairs", "predicted")  # files of before the choice: predicted
-        if pairs not in PAIRS:
-            known = ", ".join(PAIRS)
-            raise ValueError(f"{path}: unknown conflict pairs {pairs!r} (known: {known})")
+        _check_pairs(pairs, f"{path}: ")
         scorer = cls(int(meta.get("hidden", 0)) or 1, features, pairs)
         try:
             scorer.load_state_dict(state)
@@ -347,21 +351,22 @@ def judge_conflicts(
     """The rows of the pairs of ``scorer``'s set (:func:`candidate_pairs` of ``traj``
     ``(N, F, 2)``) that it gives a probability of at least ``threshold`` of truly
     colliding."""
-    kept = torch.zeros(batch.num_rows, dtype=torch.bool, device=traj.device)
-    committed = kept.clone()
     pi, pj, first = candidate_pairs(batch, traj, geometry, scorer.pairs)
+
+    def rows(pair: Tensor) -> Tensor:  # the rows of the pairs ``pair`` marks
+        out = torch.zeros(batch.num_rows, dtype=torch.bool, device=traj.device)
+        out[pi[pair]] = True
+        out[pj[pair]] = True
+        return out
+
     if pi.numel() == 0:
-        return Conflicts(kept, committed)
+        none = torch.zeros(0, dtype=torch.bool, device=pi.device)
+        return Conflicts(rows(none), rows(none))
     with torch.no_grad():
         real = scorer(pair_features(batch, pi, pj, first, geometry).float()) >= threshold
-    predicted = first < traj.shape[1]
-    for mask, out in ((real, kept), (real & ~predicted, committed)):
-        out[pi[mask]] = True
-        out[pj[mask]] = True
-    held = torch.zeros_like(kept)  # rows of a kept pair the prediction already holds
-    held[pi[real & predicted]] = True
-    held[pj[real & predicted]] = True
-    return Conflicts(kept, committed & ~held)
+    kept = rows(real)
+    held = rows(real & (first < traj.shape[1]))  # kept pairs the prediction holds
+    return Conflicts(kept, kept & ~held)
 
 
 def kept_rows(
