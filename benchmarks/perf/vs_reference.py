@@ -294,12 +294,28 @@ def prepare(workdir: Path, reference: Path, rows: float) -> tuple[Path, Path]:
     return ref, data
 
 
+def _last_json(text: str) -> dict:
+    """The JSON object a child printed on its last line."""
+    return json.loads(text.strip().splitlines()[-1])
+
+
+def _test_rmse5(model: str, data: Path, threads: int) -> float:
+    """The test RMSE at 5 s of ``model`` (a run folder, or ``cv``) on the prepared data,
+    as the reference's evaluate.py computes it (``_OURS_TEST_CHILD``)."""
+    out = subprocess.run(
+        [sys.executable, "-c", _OURS_TEST_CHILD, model, str(data), str(threads)],
+        capture_output=True, text=True, check=True,
+        env={**os.environ, "OMP_NUM_THREADS": str(threads)},
+    )  # fmt: skip
+    return float(_last_json(out.stdout)["test_rmse5"])
+
+
 def measure(cmd: list[str], threads: int) -> float:
     env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if out.returncode != 0:
         raise SystemExit(f"{' '.join(cmd[:4])}...: failed\n{out.stderr[-3000:]}")
-    return float(json.loads(out.stdout.strip().splitlines()[-1])["samples_per_s"])
+    return float(_last_json(out.stdout)["samples_per_s"])
 
 
 def train_to_models(args: argparse.Namespace, ref: Path, data: Path, out: Path) -> dict:
@@ -337,10 +353,6 @@ def train_to_models(args: argparse.Namespace, ref: Path, data: Path, out: Path) 
     stdout = reference.communicate()[0]
     if reference.returncode != 0:
         raise SystemExit(f"the reference's training failed (rc {reference.returncode})")
-    test = subprocess.run(
-        [sys.executable, "-c", _OURS_TEST_CHILD, str(ours_run), str(data), str(args.threads)],
-        capture_output=True, text=True, env=env, check=True,
-    )  # fmt: skip
     info = json.loads((ours_run / "run.json").read_text())
     # The kept weights are those of the best validation: its checkpoint's time stamp.
     best_ckpt = ours_run / "checkpoints" / "best.ckpt"
@@ -351,13 +363,13 @@ def train_to_models(args: argparse.Namespace, ref: Path, data: Path, out: Path) 
         "ref_patience": args.ref_patience,
         "set": args.set,
         "max_steps": args.max_steps,
-        "reference": json.loads(stdout.strip().splitlines()[-1]),
+        "reference": _last_json(stdout),
         "cftraj": {
             "wall_s": ours_wall,
             "wall_to_kept_s": best_ckpt.stat().st_mtime - started
             if best_ckpt.is_file()
             else float("nan"),
-            "test_rmse5": json.loads(test.stdout.strip().splitlines()[-1])["test_rmse5"],
+            "test_rmse5": _test_rmse5(str(ours_run), data, args.threads),
             "steps": info["steps"],
             "run": info,
         },
@@ -375,11 +387,7 @@ def time_to_accuracy(args: argparse.Namespace, ref: Path, data: Path) -> None:
     else:
         result = train_to_models(args, ref, data, out)
     if "cv" not in result:  # constant velocity on the same test rows
-        test = subprocess.run(
-            [sys.executable, "-c", _OURS_TEST_CHILD, "cv", str(data), str(args.threads)],
-            capture_output=True, text=True, check=True,
-        )  # fmt: skip
-        result["cv"] = json.loads(test.stdout.strip().splitlines()[-1])
+        result["cv"] = {"test_rmse5": _test_rmse5("cv", data, args.threads)}
         (out / "result.json").write_text(json.dumps(result, indent=2))
     theirs, mine = result["reference"], result["cftraj"]
     print(f"\ntime to a trained model, {result['threads']} thread(s) each, at once, "

@@ -3,9 +3,6 @@ at 5 s it gives a kept model is the evaluation's own."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -29,11 +26,7 @@ def test_time_to_accuracy_test_rmse_is_the_evaluation_rmse_at_5_s(tmp_path: Path
     csv = write_synthetic(tmp_path / "raw", 30_000, "csv", 20.0, 3)[0]
     data = tmp_path / "prepared"
     assert main(["prepare", "ngsim", "--input", str(csv), "--out", str(data)]) == 0
-    out = subprocess.run(
-        [sys.executable, "-c", vs._OURS_TEST_CHILD, "cv", str(data), "1"],
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
-    got = json.loads(out.stdout.strip().splitlines()[-1])["test_rmse5"]
+    got = vs._test_rmse5("cv", data, 1)
     ws = get_dataset("ngsim").load(data, "all-locations", "test")
     _, metrics = evaluate_windows(
         create_predictor("cv"), ws, horizons=(5.0,), geometry=CollisionGeometry("circle", 0.1)
