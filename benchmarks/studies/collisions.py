@@ -56,12 +56,18 @@ from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import REFINE, REFINE_AFTER_1S, averages, render, seed_table
+from cftraj.bench.collisions_page import (
+    REFINE,
+    REFINE_AFTER_1S,
+    averages,
+    render,
+    scored_variant,
+    seed_table,
+)
 from cftraj.bench.tables import parse_table, write_table
 from cftraj.bench.unseen import JsonCache, weights_digest
 from cftraj.io import atomic_path, write_json_atomic
 from cftraj.models import get_predictor, load_predictor
-from cftraj.models.components.conflicts import ConflictScorer
 from cftraj.sampling import update
 
 #: The flagship's test-time joint selection (configs/cf-lstm.yaml).
@@ -114,11 +120,8 @@ def scored(path: Path, at: float) -> Variant:
     """The selection, then the refinement sparing the conflicts the scorer at ``path``
     judges real (probability at least ``at``), committing those of its ``predicted+cv``
     pairs that the prediction does not hold."""
-    keep = {"refine_keep": str(path), "refine_keep_at": at}
-    label = "cf-lstm + joint + refine, scored conflicts kept"
-    if ConflictScorer.load(path).pairs != "predicted":
-        label += " or committed"
-    return Variant(f"{label} (p ≥ {at:g})", "cf-lstm", {**REFINE, **keep})
+    label, settings = scored_variant(path, at)
+    return Variant(label, "cf-lstm", settings)
 
 
 def cache_key(variant: Variant, predictor: object, manifest_sha: str) -> str:

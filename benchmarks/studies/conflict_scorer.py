@@ -28,14 +28,19 @@ datasets (``cftraj.bench.collisions_page.seed_table``; ``--table-out`` writes it
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 
-from cftraj.bench.collisions_page import REFINE, REFINE_AFTER_1S, averages, seed_table
+from cftraj.bench.collisions_page import (
+    REFINE_AFTER_1S,
+    averages,
+    scored_variant,
+    seed_table,
+)
 from cftraj.bench.tables import Table, parse_table, write_table
+from cftraj.bench.unseen import dataset_seeds
 from cftraj.config import parse_overrides
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import first_collisions, iter_batches, set_sample_fields
@@ -65,7 +70,7 @@ def validate(scorer_file: Path, dirs: list[Path], at: list[float]) -> list[dict]
         ("cf-lstm + joint + refine after 1 s", "cf-lstm", REFINE_AFTER_1S),
     ] + [
         (f"cf-lstm + joint + refine, conflicts p ≥ {t} kept{committed}", "cf-lstm",
-         {**REFINE, "refine_keep": str(scorer_file), "refine_keep_at": t})
+         scored_variant(scorer_file, t)[1])
         for t in at
     ]  # fmt: skip
     predictors = []
@@ -229,18 +234,15 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     predictor = get_predictor(args.model, pretrained=True)
     set_sample_fields(predictor, parse_overrides(args.sample))
-    xs, ys, sets = [], [], []
+    sets = []
     for data_dir in args.data_dir:
         if not (data_dir / "manifest.json").is_file():
             raise SystemExit(f"{data_dir}: not a cftraj simulate folder (no manifest.json)")
-        got = gather(predictor, data_dir, args.part, args.batch_size, args.pairs)
-        sets.append(got)
-        x, y = got.x, got.y
+        sets.append(gather(predictor, data_dir, args.part, args.batch_size, args.pairs))
+        y = sets[-1].y
         print(f"{data_dir}: {len(y):,} candidate pairs, {int(y.sum()):,} of them truly "
               "colliding", flush=True)  # fmt: skip
-        xs.append(x)
-        ys.append(y)
-    x, y = torch.cat(xs), torch.cat(ys)
+    x, y = torch.cat([p.x for p in sets]), torch.cat([p.y for p in sets])
     scorer = fit_scorer(x, y, seed=args.seed, pairs=args.pairs)
     with torch.no_grad():
         p = scorer(x.float())
@@ -264,9 +266,7 @@ def main() -> None:
     if args.cross_validate:
         names = [d.name for d in args.data_dir]
         cv_command = command + " --cross-validate"
-        seeds = ", ".join(
-            str(json.loads((d / "manifest.json").read_text())["seed"]) for d in args.data_dir
-        )
+        seeds = dataset_seeds(args.data_dir)
         cv_table = Table(
             columns=("kept rows at most", "that is, % of the rows", "kept rows %", "recall"),
             rows=tuple(map(tuple, cross_validate(sets, names, args.pairs, args.seed))),
@@ -282,9 +282,7 @@ def main() -> None:
         table = seed_table(validate(args.out, args.val_dir, args.at))
         print(table)
         if args.table_out is not None:
-            seeds = ", ".join(
-                str(json.loads((d / "manifest.json").read_text())["seed"]) for d in args.val_dir
-            )
+            seeds = dataset_seeds(args.val_dir)
             about = f"mean ± std over the validation parts of seeds {seeds}, packaged weights"
             parsed = parse_table(table.splitlines())
             write_table(args.table_out, replace(parsed, about=about, command=command))

@@ -23,7 +23,6 @@ reference); ``--tables-out`` writes the two tables as the docs' table files.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 from pathlib import Path
 
@@ -31,7 +30,7 @@ import numpy as np
 import yaml
 
 from cftraj.bench.tables import Table, write_table
-from cftraj.bench.unseen import SPLITS, EvaluationCache, ratio_cells
+from cftraj.bench.unseen import SPLITS, EvaluationCache, dataset_seeds, ratio_cells
 from cftraj.data.registry import get_dataset
 from cftraj.models import get_predictor, load_predictor
 from cftraj.train.gail import validation_ade, validation_windows
@@ -129,8 +128,7 @@ def main() -> None:
                 continue  # stopped before it exported weights: its curves only
             got = [cache.metrics(load_predictor(run), d) for d in args.data_dir]
             rows.append((label, *ratio_cells(got, cv)))
-        seeds = ", ".join(str(json.loads((d / "manifest.json").read_text())["seed"])
-                          for d in args.data_dir)  # fmt: skip
+        seeds = dataset_seeds(args.data_dir)
         test = Table(
             ("run", "RMSE 5 s ÷ CV", *(f"ADE ÷ CV: {s}" for s in SPLITS), "worst ADE ÷ CV"),
             "lrrrrrr",

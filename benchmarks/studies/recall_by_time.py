@@ -13,20 +13,20 @@ true collisions within each second of the future (``--edges``), pooled over the
 datasets' rows, and the counts of truly colliding rows under them.  The models:
 constant velocity, the packaged CS-LSTM and flagship (its joint selection), the
 flagship with the refinement (1,000 steps) and, with ``--scorer``, the refinement
-keeping the scorer's conflicts (``refine_keep``, ``--scorer-at``).
+keeping (or committing) the scorer's conflicts (``refine_keep``, ``--scorer-at``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from cftraj.bench.collisions_page import REFINE
+from cftraj.bench.collisions_page import REFINE, scored_variant
 from cftraj.bench.tables import Table, write_table
+from cftraj.bench.unseen import dataset_seeds
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import first_collisions, iter_batches
 from cftraj.models import get_predictor
@@ -90,11 +90,8 @@ def main() -> None:
     variants = [("cv", "cv", {}), ("cs-lstm", "cs-lstm", {}), ("cf-lstm", "cf-lstm", {}),
                 ("cf-lstm + joint + refine", "cf-lstm", REFINE)]  # fmt: skip
     if args.scorer is not None:
-        keep = {"refine_keep": str(args.scorer), "refine_keep_at": args.scorer_at}
-        variants.append(
-            (f"cf-lstm + joint + refine, scored conflicts kept (p ≥ {args.scorer_at:g})",
-             "cf-lstm", {**REFINE, **keep})
-        )  # fmt: skip
+        label, settings = scored_variant(args.scorer, args.scorer_at)
+        variants.append((label, "cf-lstm", settings))
     edges = args.edges
     n = len(edges) - 1
     rows, counts = [], None
@@ -115,9 +112,7 @@ def main() -> None:
     assert counts is not None
     rows.append(["truly colliding rows", *map(str, counts), str(int(counts.sum()))])
     spans = [f"{edges[b]:g}–{edges[b + 1]:g} s" for b in range(n)]
-    seeds = ", ".join(
-        str(json.loads((d / "manifest.json").read_text())["seed"]) for d in args.data_dir
-    )
+    seeds = dataset_seeds(args.data_dir)
     command = " ".join(
         ["python benchmarks/studies/recall_by_time.py --data-dir",
          *(d.name for d in args.data_dir)]

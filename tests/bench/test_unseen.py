@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -10,7 +11,9 @@ import pytest
 import torch
 
 import cftraj.bench.unseen as unseen
-from cftraj.bench.unseen import SPLITS, EvaluationCache, mean_std, ratio_cells
+from cftraj.bench.unseen import SPLITS, EvaluationCache, dataset_seeds, mean_std, ratio_cells
+from cftraj.data.synthetic_format import FORMAT, FORMAT_VERSION
+from cftraj.errors import DataError
 from tests._benchmarks import load_benchmark
 
 
@@ -73,3 +76,15 @@ def test_unseen_seeds_refuses_a_run_that_is_not_a_run_folder(tmp_path: Path, mon
         monkeypatch.setattr(sys, "argv", argv)
         with pytest.raises(SystemExit, match="expected LABEL=RUN_DIR"):
             script.main()
+
+
+def test_dataset_seeds_read_each_folders_manifest(tmp_path) -> None:
+    dirs = []
+    for name, seed in (("a", 21), ("b", 3)):
+        (tmp_path / name).mkdir()
+        manifest = {"format": FORMAT, "version": FORMAT_VERSION, "seed": seed}
+        (tmp_path / name / "manifest.json").write_text(json.dumps(manifest))
+        dirs.append(tmp_path / name)
+    assert dataset_seeds(dirs) == "21, 3"
+    with pytest.raises(DataError, match="no manifest.json"):
+        dataset_seeds([tmp_path])

@@ -18,6 +18,19 @@ import numpy as np
 REFINE = {"refine_steps": 1000, "refine_weight": 1.0, "refine_after": 0.0}
 REFINE_AFTER_1S = {**REFINE, "refine_after": 1.0}
 
+
+def scored_variant(scorer: Path, at: float) -> tuple[str, dict[str, object]]:
+    """The label and the flagship's sampling settings of the refinement that spares the
+    conflicts the scorer at ``scorer`` gives at least ``at`` (``refine_keep``), and, for
+    a scorer of the ``predicted+cv`` pairs, commits those the prediction does not hold."""
+    from cftraj.models.components.conflicts import ConflictScorer
+
+    label = "cf-lstm + joint + refine, scored conflicts kept"
+    if ConflictScorer.load(scorer).pairs != "predicted":
+        label += " or committed"
+    return f"{label} (p ≥ {at:g})", {**REFINE, "refine_keep": str(scorer), "refine_keep_at": at}
+
+
 HEAD = (
     "| model | pred-pred % | × truth | pred-gt % | recall | false % | samples % | ADE (m) "
     "| worst ADE × CV | RMSE 5 s (m) | × CS-LSTM |\n"

@@ -27,6 +27,7 @@ __all__ = [
     "SPLITS",
     "EvaluationCache",
     "JsonCache",
+    "dataset_seeds",
     "mean_std",
     "publish",
     "ratio_cells",
@@ -35,6 +36,13 @@ __all__ = [
 
 #: The synthetic benchmark's scenarios, in the order tables show them.
 SPLITS = ("highway", "local", "intersection", "aggressive")
+
+
+def dataset_seeds(data_dirs: list[Path]) -> str:
+    """``"1, 2, 21"``: the seeds of synthetic dataset folders, from their manifests."""
+    from cftraj.data.synthetic_format import read_manifest
+
+    return ", ".join(str(read_manifest(d)["seed"]) for d in data_dirs)
 
 
 def mean_std(values: list[float], digits: int = 3) -> str:
