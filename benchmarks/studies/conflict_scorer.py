@@ -40,7 +40,7 @@ from cftraj.bench.collisions_page import (
     seed_table,
 )
 from cftraj.bench.tables import Table, parse_table, write_table
-from cftraj.bench.unseen import dataset_seeds
+from cftraj.bench.unseen import dataset_seeds, publish
 from cftraj.config import parse_overrides
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import first_collisions, iter_batches, set_sample_fields
@@ -275,9 +275,7 @@ def main() -> None:
             "scored by a scorer fitted on the others; the truth's rate pooled",
             command=cv_command,
         )
-        print(cv_table.markdown())
-        if args.cv_table_out is not None:
-            write_table(args.cv_table_out, cv_table)
+        publish(cv_table, args.cv_table_out)
     if args.val_dir:
         table = seed_table(validate(args.out, args.val_dir, args.at))
         print(table)

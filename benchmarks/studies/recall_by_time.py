@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from cftraj.bench.collisions_page import REFINE, scored_variant
-from cftraj.bench.tables import Table, write_table
-from cftraj.bench.unseen import dataset_seeds
+from cftraj.bench.tables import Table
+from cftraj.bench.unseen import dataset_seeds, publish
 from cftraj.data.registry import get_dataset
 from cftraj.evaluate import first_collisions, iter_batches
 from cftraj.models import get_predictor
@@ -128,10 +128,7 @@ def main() -> None:
         "packaged weights",
         command=command,
     )
-    print(table.markdown())
-    if args.table_out is not None:
-        write_table(args.table_out, table)
-    print("$ " + command)
+    publish(table, args.table_out)
 
 
 if __name__ == "__main__":
