@@ -15,7 +15,8 @@ their best-of-K minADE over constant velocity's ADE.  ``--cache`` keeps every
 evaluation (keyed by the data and the weights), so a later call with more seeds
 evaluates only those.  ``--runs LABEL=RUN_DIR`` adds the model trained in a run folder
 (``cftraj train --out RUN_DIR``) as a row of its own, for a retrained model beside the
-packaged one.
+packaged one.  ``--part val`` evaluates the validation parts instead, to choose a
+setting among runs without looking at any test part.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ def main() -> None:
     ap.add_argument("--tables-out", type=Path, default=None)
     ap.add_argument("--name", default="unseen-seeds")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--part", choices=("test", "val"), default="test")
     ap.add_argument(
         "--runs",
         nargs="*",
@@ -81,13 +83,13 @@ def main() -> None:
     with progress_bar("evaluations", total=(len(predictors) + 1) * len(data)) as advance:
         cv = []
         for d in data:
-            cv.append(cache.metrics(get_predictor("cv"), d))
+            cv.append(cache.metrics(get_predictor("cv"), d, args.part))
             advance(1)
         rows = []
         for name, predictor in predictors:
             got = []
             for d in data:
-                got.append(cache.metrics(predictor, d))
+                got.append(cache.metrics(predictor, d, args.part))
                 advance(1)
             rows.append((name, *ratio_cells(got, cv)))
             if all("min_ade" in g for g in got):
@@ -101,14 +103,17 @@ def main() -> None:
     )
     if models != packaged:
         command += f" --models {','.join(models)}"
+    if args.part != "test":
+        command += f" --part {args.part}"
     if runs:
         command += " --runs " + " ".join(f"'{label}=RUN_DIR'" for label, _ in runs)
     what = "packaged models and runs" if runs else "packaged models"
+    part_name = "validation" if args.part == "val" else "test"
     table = Table(
         ("model", "RMSE 5 s ÷ CV", *(f"ADE ÷ CV: {s}" for s in SPLITS), "worst ADE ÷ CV"),
         "lrrrrrr",
         tuple(rows),
-        about=f"{what} on the test parts of seeds {', '.join(map(str, args.seeds))} "
+        about=f"{what} on the {part_name} parts of seeds {', '.join(map(str, args.seeds))} "
         f"({args.clips:,} clips each), mean ± std over the seeds",
         command=command,
     )

@@ -42,8 +42,8 @@ def test_ratios_are_taken_per_dataset_then_averaged() -> None:
 def test_the_cache_keys_on_data_and_weights(tmp_path: Path, monkeypatch) -> None:
     calls = []
 
-    def fake(predictor, info, data_dir, splits):  # noqa: ANN001
-        calls.append(predictor.name)
+    def fake(predictor, info, data_dir, splits, part="test"):  # noqa: ANN001
+        calls.append(predictor.name if part == "test" else f"{predictor.name}:{part}")
         metrics = {"ade": 1.0, "rmse": {"5.0": 2.0}}
         return [
             {"model": "lin", "dataset": "synthetic", "split": s, "n_trajectories": 3,
@@ -67,6 +67,9 @@ def test_the_cache_keys_on_data_and_weights(tmp_path: Path, monkeypatch) -> None
     (data / "manifest.json").write_text('{"seed": 6}')
     cache.metrics(model, data)
     assert calls == ["lin"] * 3  # new weights, then new data: evaluated again
+    cache.metrics(model, data, "val")
+    cache.metrics(model, data, "val")
+    assert calls == ["lin"] * 3 + ["lin:val"]  # the validation part is kept apart
 
 
 def test_unseen_seeds_refuses_a_run_that_is_not_a_run_folder(tmp_path: Path, monkeypatch) -> None:

@@ -83,17 +83,23 @@ class JsonCache:
 
 
 class EvaluationCache(JsonCache):
-    """Test-part evaluations on synthetic datasets, kept in ``path`` (None: in memory)."""
+    """Evaluations on synthetic datasets, of their test parts or, to choose settings,
+    their validation parts; kept in ``path`` (None: in memory)."""
 
-    def metrics(self, predictor: Any, data_dir: Path) -> dict[str, Any]:
+    def metrics(self, predictor: Any, data_dir: Path, part: str = "test") -> dict[str, Any]:
         """``rmse5`` (average of the scenarios), each scenario's ``ade`` and, for a
-        model that samples, its ``min_ade`` over its samples."""
+        model that samples, its ``min_ade`` over its samples, on ``part`` (``test`` or
+        ``val``)."""
         manifest = hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest()
         key = f"{manifest}|{getattr(predictor, 'name', '')}|{weights_digest(predictor)}"
+        if part != "test":  # the test parts' keys as they always were
+            key += f"|{part}"
 
         def evaluate() -> dict[str, Any]:
             info = get_dataset("synthetic")
-            entries = with_averages(evaluate_splits(predictor, info, data_dir, list(SPLITS)))
+            entries = with_averages(
+                evaluate_splits(predictor, info, data_dir, list(SPLITS), part=part)
+            )
             by = {e["split"]: e["metrics"] for e in entries}
             got: dict[str, Any] = {
                 "rmse5": by["average"]["rmse"]["5.0"],
