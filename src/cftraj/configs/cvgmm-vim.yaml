@@ -3,9 +3,15 @@
 # on the history, and the interaction model re-weighting the maneuvers by the closest
 # approach of the agents' predicted tracks (docs/baselines.md).
 model:
-  components: 4
-  hist_points: 4
-  reg_covar: 0.001
+  # Fitted by EM on every complete track of the training windows before the first step
+  # (the paper fits by variational Bayes, also on all tracks at once); the steps below
+  # then only validate.  16 Gaussians per class, every observed step of the history and
+  # reg_covar 1e-4 were chosen on the validation windows of seeds 21, 25 and 26
+  # (docs/baselines.md, "C-VGMM fitted by EM").
+  fit: em
+  components: 16
+  hist_points: 14
+  reg_covar: 0.0001
   maneuver_labels: auto
   use_vim: true
   vim_scale: 2.0
@@ -17,14 +23,11 @@ model:
 sample:
   samples: 20
 train:
-  # Checkpoint and stopping on the validation ADE of the mixture's mean. At 3e-3 it
-  # was best at step 500 and worse after; at 1e-3 it fell to step 1,239 and flattened
-  # there by the study's rule (docs/baselines.md).
+  # Checkpoint on the validation ADE of the mixture's mean.  With fit: em the mixtures
+  # are fitted before the first step and the steps leave them as they are, so one step
+  # and one validation make the run.
   monitor: ade
-  lr: 0.001
   batch_size: 64
-  # Budget in steps, validated every 500 (docs/training.md, "Convergence study").
   max_epochs: 100000
-  max_steps: 1250
-  val_every_steps: 500
-  patience: 8
+  max_steps: 1
+  val_every_steps: 1

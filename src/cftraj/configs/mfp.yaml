@@ -24,13 +24,16 @@ model:
 train:
   # Checkpoint and stopping on the validation ADE, as for the LSTM family.
   monitor: ade
-  # At 1e-3 the validation ADE was best at step 500 and worse after; at 3e-4 it fell to
-  # step 2,000 and flattened there by the study's rule (docs/baselines.md).
-  lr: 0.0003
+  # Without teacher forcing, 1e-3 with the cosine over 9,000 steps: the packaged run's
+  # validation ADE fell from 3.26 m at step 500 to 2.44 m at step 6,500, where its
+  # 4,800 s budget ended it (docs/baselines.md, "MFP trained longer").  The earlier
+  # packaged run (teacher forcing, 3e-4, its cosine over 20,000 steps cut by a 1,500 s
+  # budget at step 1,998) was best at its last step, 3.25 m.
+  lr: 0.001
   batch_size: 32
   # Budget in steps, validated every 500 (docs/training.md, "Convergence study").
   max_epochs: 100000
-  max_steps: 2000
+  max_steps: 9000
   val_every_steps: 500
   ema_decay: 0.998
   patience: 8

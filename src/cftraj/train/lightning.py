@@ -26,7 +26,7 @@ from cftraj.train.common import safe_load_checkpoint
 from cftraj.train.config import TrainConfig
 from cftraj.train.folder import write_config
 from cftraj.train.job import TrainJob
-from cftraj.train.schedule import step_budget
+from cftraj.train.schedule import WallClock, step_budget
 
 __all__ = ["LightningTrainer"]
 
@@ -69,7 +69,18 @@ class LightningTrainer:
         monitor = f"val_{tc.monitor or model.monitor}"
         budget = step_budget(tc, train_ws.num_windows, job.devices.world_size())
         ckpt_dir = job.out / "checkpoints"
+        # A model fitted in closed form on its training windows (C-VGMM's EM) is fitted
+        # before the first step; a resumed run restores it from its checkpoint instead.
+        closed_form = getattr(model, "fit_closed_form", None)
+        fitted_s = 0.0
+        if callable(closed_form) and not (ckpt_dir / "last.ckpt").is_file():
+            fit_from = time.perf_counter()
+            closed_form(train_ws)
+            fitted_s = time.perf_counter() - fit_from
         lit, best, callbacks = _module_and_callbacks(model, tc, monitor, budget, ckpt_dir)
+        # The run's training seconds (its time_s, run.json's train_seconds) count the
+        # closed-form fit too.
+        next(c for c in callbacks if isinstance(c, WallClock)).offset = fitted_s
         profiler = _profiler() if job.profile else None
         trainer = _trainer(job, callbacks, model.adversarial, budget, profiler)
         steps = step_budget(tc, train_ws.num_windows, trainer.world_size)
@@ -96,7 +107,7 @@ def _module_and_callbacks(
     from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint, WeightAveraging
 
     from cftraj.train.module import EpochSeed, LitModel
-    from cftraj.train.schedule import LastThirdStop, PlateauDecay, WallClock, warmed_ema
+    from cftraj.train.schedule import LastThirdStop, PlateauDecay, warmed_ema
 
     plateau = (
         PlateauDecay(monitor, tc.plateau_factor, tc.plateau_patience)
@@ -238,7 +249,6 @@ def _export(
     ran: a time budget can end a run before its first) as ``model.safetensors``, after
     ``run.json``; ``data`` is the data's fingerprint."""
     from cftraj.io import write_json_atomic
-    from cftraj.train.schedule import WallClock
 
     last = job.out / "checkpoints" / "last.ckpt"
     if not checkpoint.best_model_path and not last.is_file():

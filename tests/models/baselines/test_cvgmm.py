@@ -5,15 +5,24 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
+from cftraj.config import to_dict
 from cftraj.data.grid import GridSpec
 from cftraj.data.registry import DatasetInfo
 from cftraj.data.windows import WindowSpec
-from cftraj.models import build_model
-from cftraj.models.baselines.cvgmm import CVGMM, condition_mixture, vim_reweight
+from cftraj.errors import CftrajError
+from cftraj.models import build_model, load_model
+from cftraj.models.baselines.cvgmm import (
+    CVGMM,
+    condition_mixture,
+    fit_gaussian_mixture,
+    vim_reweight,
+)
 from cftraj.models.learned import ModelContext
 from tests._logs import val_losses
+from tests.conftest import toy_windows
 from tests.models.baselines._helpers import (
     assert_ignores_the_future,
     assert_round_trip,
@@ -115,7 +124,130 @@ def test_mixtures_start_at_the_first_training_batch() -> None:
 
 
 def test_trains_on_toy_and_round_trips(toy_dataset: DatasetInfo, tmp_path: Path) -> None:
-    run = short_run("cvgmm-vim", tmp_path, {"components": 2, "eval_samples": 5})
+    run = short_run("cvgmm-vim", tmp_path, {"components": 2, "fit": "gradient"}, max_steps=-1)
     losses = val_losses(run)
     assert len(losses) == 3 and losses[-1] < losses[0]
     assert_round_trip(run, toy_batch(toy_dataset, tmp_path), tmp_path)
+
+
+def _two_gaussians(n: int, seed: int = 0) -> tuple[np.ndarray, list[tuple]]:
+    """``n`` points from a known, well-separated mixture of two 3-d Gaussians."""
+    rng = np.random.default_rng(seed)
+    a = np.array([[1.0, 0.0, 0.0], [0.6, 0.8, 0.0], [0.0, -0.3, 0.5]])
+    parts = [
+        (0.3, np.array([0.0, 0.0, 0.0]), 0.5 * np.eye(3)),
+        (0.7, np.array([6.0, 2.0, -3.0]), a @ a.T),
+    ]
+    n0 = int(parts[0][0] * n)
+    z = np.concatenate(
+        [rng.multivariate_normal(parts[0][1], parts[0][2], n0),
+         rng.multivariate_normal(parts[1][1], parts[1][2], n - n0)]
+    )  # fmt: skip
+    return z, parts
+
+
+def test_em_recovers_a_known_mixture() -> None:
+    z, parts = _two_gaussians(6000)
+    weight, mean, cov, _ = fit_gaussian_mixture(torch.tensor(z), 2, reg_covar=1e-6)
+    order = mean[:, 0].argsort()
+    for got, (w, mu, sigma) in zip(order.tolist(), parts, strict=True):
+        assert abs(float(weight[got]) - w) < 0.01
+        np.testing.assert_allclose(mean[got].numpy(), mu, atol=0.06)
+        np.testing.assert_allclose(cov[got].numpy(), sigma, atol=0.06)
+
+
+def test_em_log_likelihood_is_its_mixtures_and_never_falls() -> None:
+    z, _ = _two_gaussians(500, seed=1)
+    lls = []
+    for it in range(1, 8):
+        weight, mean, cov, ll = fit_gaussian_mixture(
+            torch.tensor(z), 3, reg_covar=1e-3, iterations=it, tol=1e-12
+        )
+        lls.append(ll)
+    assert all(b >= a - 1e-9 for a, b in zip(lls, lls[1:], strict=False)), lls
+    # The reported value is the returned mixture's mean log-likelihood, computed directly.
+    dens = np.zeros(len(z))
+    for w, mu, sigma in zip(weight.numpy(), mean.numpy(), cov.numpy(), strict=True):
+        d = z - mu
+        quad = np.einsum("ni,ij,nj->n", d, np.linalg.inv(sigma), d)
+        dens += w * np.exp(-0.5 * quad) / np.sqrt(np.linalg.det(2 * np.pi * sigma))
+    np.testing.assert_allclose(np.log(dens).mean(), lls[-1], rtol=1e-10)
+    # Every covariance carries reg_covar: a component of one repeated point stays
+    # positive definite.
+    same = torch.zeros(10, 3, dtype=torch.float64)
+    _, _, cov1, _ = fit_gaussian_mixture(same, 2, reg_covar=1e-3)
+    assert bool((torch.linalg.eigvalsh(cov1) > 0).all())
+
+
+def test_em_reaches_scikit_learns_likelihood() -> None:
+    mixture = pytest.importorskip("sklearn.mixture")
+    z, _ = _two_gaussians(800, seed=2)
+    *_, ll = fit_gaussian_mixture(torch.tensor(z), 2, reg_covar=1e-6, tol=1e-10)
+    ref = mixture.GaussianMixture(2, reg_covar=1e-6, tol=1e-10, max_iter=500, random_state=0)
+    assert ll == pytest.approx(ref.fit(z).score(z), abs=1e-6)
+
+
+def test_fit_em_fits_before_training_and_the_steps_leave_it(
+    toy_dataset: DatasetInfo, tmp_path: Path
+) -> None:
+    run = short_run(
+        "cvgmm-vim", tmp_path, {"components": 2, "fit": "em"}, weight_decay=0.1, max_steps=-1
+    )
+    losses = val_losses(run)
+    assert len(losses) == 3 and losses[0] == losses[-1]  # nothing descended, not even decay
+    trained = load_model(run)
+    direct = build_model("cvgmm-vim", to_dict(trained.config), trained.context)
+    direct.fit_closed_form(toy_windows("train"))
+    for name, value in direct.state_dict().items():
+        torch.testing.assert_close(trained.state_dict()[name], value, msg=name)
+    # The prior is the training classes' frequencies; every class's weights sum to one.
+    torch.testing.assert_close(trained.weight_logits.exp().sum(-1), torch.ones(6))
+
+
+def test_fit_em_refuses_windows_without_a_complete_track() -> None:
+    model = build_model("cvgmm-vim", {"fit": "em"}, CTX)
+    empty = toy_windows("train").subset(np.zeros(0, dtype=np.int64))
+    with pytest.raises(CftrajError, match="at least two complete, labelled tracks"):
+        model.fit_closed_form(empty)
+
+
+def test_the_losses_are_the_mixtures_densities() -> None:
+    from scipy.stats import multivariate_normal
+
+    torch.manual_seed(1)
+    model = build_model("cvgmm-vim", {"components": 2, "maneuver_labels": "trajectory"}, CTX)
+    batch = random_batch(3, [4, 3, 2])
+    model.train()
+    model(batch)  # the start at this batch
+    model.eval()
+    with torch.no_grad():
+        out = model(batch)
+        losses = model.loss(batch, out)
+    x, y, label = out.aux["x"], out.aux["y"], out.aux["label"]
+    keep = label >= 0
+    z, m = torch.cat([x, y], -1)[keep].double().numpy(), label[keep].numpy()
+    w = torch.softmax(model.weight_logits, -1).detach().double().numpy()
+    mean = model.means.detach().double().numpy()
+    cov = model.covariances().detach().double().numpy()
+    want = [
+        np.log(sum(w[k, c] * multivariate_normal(mean[k, c], cov[k, c]).pdf(t) for c in range(2)))
+        for t, k in zip(z, m, strict=True)
+    ]
+    assert float(losses["track_nll"]) == pytest.approx(-np.mean(want) / (z.shape[1] / 2), rel=1e-5)
+    # The predictive NLL: the true future under the conditional mixture, every class.
+    log_joint = out.aux["log_joint"][keep].double().numpy()
+    cmean = out.aux["cond_mean"][keep].double().numpy()
+    ccov = out.aux["cond_cov"].double().numpy()
+    prior = torch.log_softmax(model.maneuver_logits, -1).detach().double().numpy()
+    got = []
+    for r, t in enumerate(y[keep].double().numpy()):
+        logits = (prior[:, None] + log_joint[r]).ravel()
+        weights = np.exp(logits - logits.max())
+        weights /= weights.sum()
+        dens = [
+            multivariate_normal(cmean[r, k, c], ccov[k, c]).pdf(t)
+            for k in range(ccov.shape[0])
+            for c in range(ccov.shape[1])
+        ]
+        got.append(np.log(np.dot(weights, dens)))
+    assert float(losses["pred_nll"]) == pytest.approx(-np.mean(got) / (y.shape[1] / 2), rel=1e-4)

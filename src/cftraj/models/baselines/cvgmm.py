@@ -36,13 +36,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from cftraj.data.batch import SceneBatch
+from cftraj.data.batch import SceneBatch, collate_windows
+from cftraj.data.windows import WindowSet
+from cftraj.errors import CftrajError
 from cftraj.models.base import register_model
 from cftraj.models.components import (
     AugmentConfig,
@@ -55,7 +58,7 @@ from cftraj.models.components.maneuvers import LAT_CLASSES, LON_CLASSES, maneuve
 from cftraj.models.learned import LearnedPredictor, ModelContext, ModelOutput
 from cftraj.sampling import SamplingConfig, SamplingSupport
 
-__all__ = ["CVGMM", "CVGMMConfig", "condition_mixture", "vim_reweight"]
+__all__ = ["CVGMM", "CVGMMConfig", "condition_mixture", "fit_gaussian_mixture", "vim_reweight"]
 
 #: Maneuver classes: lateral x longitudinal, ``m = lat * LON_CLASSES + lon``.
 N_MANEUVERS = LAT_CLASSES * LON_CLASSES
@@ -69,8 +72,18 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
     Attributes:
         components: Gaussians per maneuver class.
         hist_points: observed points in a track's ``x`` (evenly spaced, the last
-            observed one excluded: it is the origin).
+            observed one excluded: it is the origin; at most one per observed step
+            before it, fewer where the history is shorter).
         reg_covar: added to every covariance's diagonal, squared network units.
+        fit: ``em``: before the first training step the mixtures are fitted by
+            expectation-maximisation on every complete, labelled track of the
+            training windows, and the class prior is set to the classes' frequencies
+            (:meth:`CVGMM.fit_closed_form`); the training steps then report the loss
+            without descending it.  ``gradient``: minibatch gradient descent on the
+            same likelihood from a start at the first batch (the earlier packaged
+            weights').
+        em_iterations: the most EM iterations per class.
+        em_tol: EM stops once the mean log-likelihood per track gains less than this.
         maneuver_labels: ``auto`` (NGSIM's labels where known, else derived from the
             track), ``extras`` or ``trajectory`` (see CS-LSTM).
         lane_change_m, brake_ratio: thresholds of the derived labels.
@@ -86,6 +99,9 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
     components: int = 4
     hist_points: int = 4
     reg_covar: float = 1e-3
+    fit: Literal["em", "gradient"] = "gradient"
+    em_iterations: int = 300
+    em_tol: float = 1e-4
     maneuver_labels: Literal["auto", "extras", "trajectory"] = "auto"
     lane_change_m: float = 1.8
     brake_ratio: float = 0.8
@@ -96,8 +112,12 @@ class CVGMMConfig(FrameConfig, AugmentConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if min(self.components, self.hist_points, self.vim_stride) < 1:
-            raise ValueError("components, hist_points and vim_stride must be >= 1")
+        if min(self.components, self.hist_points, self.vim_stride, self.em_iterations) < 1:
+            raise ValueError("components, hist_points, vim_stride and em_iterations must be >= 1")
+        if self.fit not in ("em", "gradient"):
+            raise ValueError(f"fit must be em or gradient, got {self.fit!r}")
+        if not self.em_tol > 0:
+            raise ValueError(f"em_tol must be > 0, got {self.em_tol}")
         if not self.reg_covar > 0 or not self.vim_scale > 0 or self.vim_iterations < 0:
             raise ValueError("reg_covar and vim_scale must be > 0, vim_iterations >= 0")
 
@@ -131,6 +151,88 @@ def condition_mixture(
     cond_mean = mu_y + (gain @ diff[..., None])[..., 0]
     cond_cov = syy - gain @ syx.transpose(-1, -2)
     return log_weight + log_px, cond_mean, cond_cov
+
+
+def fit_gaussian_mixture(
+    z: Tensor,
+    components: int,
+    *,
+    reg_covar: float,
+    iterations: int = 300,
+    tol: float = 1e-4,
+    seed: int = 0,
+) -> tuple[Tensor, Tensor, Tensor, float]:
+    """Maximum-likelihood mixture of full-covariance Gaussians by expectation-
+    maximisation, in float64.
+
+    The start is k-means++ seeding (by ``seed``) and ten Lloyd iterations; each
+    M-step adds ``reg_covar`` to every covariance's diagonal (as scikit-learn's
+    ``GaussianMixture``), and a component left with no track keeps a vanishing weight
+    (its count is floored at ``10 eps``).  The loop stops after ``iterations`` or once
+    the mean log-likelihood per track gains less than ``tol``.  Components are
+    visited one at a time, so memory grows with the tracks, not tracks x components.
+
+    Args:
+        z: ``(N, D)`` tracks, ``N >= 1``.
+        components: ``C``.
+
+    Returns:
+        weights ``(C,)``, means ``(C, D)``, covariances ``(C, D, D)`` (``reg_covar``
+        included) and the final mean log-likelihood per track.
+    """
+    z = z.to(torch.float64)
+    n, d = z.shape
+    gen = torch.Generator().manual_seed(seed)
+    # k-means++: each next centre drawn with probability proportional to the squared
+    # distance to the nearest centre so far.
+    centres = [z[torch.randint(n, (1,), generator=gen)][0]]
+    near = (z - centres[0]).square().sum(-1)
+    for _ in range(1, components):
+        total = float(near.sum())
+        if total > 0:
+            pick = torch.multinomial(near / total, 1, generator=gen)
+        else:  # every track is a centre already
+            pick = torch.randint(n, (1,), generator=gen)
+        centres.append(z[pick[0]])
+        near = torch.minimum(near, (z - centres[-1]).square().sum(-1))
+    mu = torch.stack(centres)
+    for _ in range(10):
+        label = torch.cdist(z, mu).argmin(-1)
+        count = torch.bincount(label, minlength=components).to(z.dtype)
+        sums = torch.zeros_like(mu).index_add_(0, label, z)
+        mu = torch.where(count[:, None] > 0, sums / count.clamp_min(1)[:, None], mu)
+    resp = F.one_hot(torch.cdist(z, mu).argmin(-1), components).to(z.dtype)
+    eye = torch.eye(d, dtype=z.dtype)
+    floor = 10 * torch.finfo(z.dtype).eps
+    prev, ll = -math.inf, -math.inf
+    for _ in range(iterations):
+        count = resp.sum(0) + floor  # M-step
+        weight = count / count.sum()
+        mu = (resp.T @ z) / count[:, None]
+        cov = torch.empty(components, d, d, dtype=z.dtype)
+        log_p = torch.empty(n, components, dtype=z.dtype)
+        for k in range(components):
+            diff = z - mu[k]
+            cov[k] = (resp[:, k, None] * diff).T @ diff / count[k] + reg_covar * eye
+            # E-step: this component's density of every track.
+            log_p[:, k] = _log_normal(diff[None], torch.linalg.cholesky(cov[k])[None])[0]
+        joint = log_p + torch.log(weight)
+        total = torch.logsumexp(joint, -1)
+        ll = float(total.mean())
+        resp = torch.exp(joint - total[:, None])
+        if ll - prev < tol:
+            break
+        prev = ll
+    return weight, mu, cov, ll
+
+
+def _log_normal(diff: Tensor, low: Tensor) -> Tensor:
+    """``log N(diff; 0, low low^T)`` ``(G, R)`` of ``diff`` ``(G, R, D)``, one Cholesky
+    factor ``low`` ``(G, D, D)`` per group: a triangular solve per group, not a
+    covariance per row."""
+    white = torch.linalg.solve_triangular(low, diff.transpose(-1, -2), upper=False)
+    log_det = torch.log(torch.diagonal(low, dim1=-2, dim2=-1)).sum(-1)
+    return -0.5 * white.square().sum(-2) - log_det[:, None] - 0.5 * diff.shape[-1] * _LOG_2PI
 
 
 def vim_reweight(
@@ -192,7 +294,7 @@ class CVGMM(FramedModel, LearnedPredictor):
     def __init__(self, config: CVGMMConfig, context: ModelContext) -> None:
         super().__init__(config, context)
         c = config
-        self.dx, self.dy = 2 * c.hist_points, 2 * context.n_fut
+        self.dx, self.dy = 2 * len(self.hist_steps(context.n_hist)), 2 * context.n_fut
         d = self.dx + self.dy
         self.maneuver_logits = nn.Parameter(torch.zeros(N_MANEUVERS))
         self.weight_logits = nn.Parameter(torch.zeros(N_MANEUVERS, c.components))
@@ -211,9 +313,11 @@ class CVGMM(FramedModel, LearnedPredictor):
         return low @ low.transpose(-1, -2) + self.config.reg_covar * eye
 
     def hist_steps(self, n_hist: int) -> Tensor:
-        """Indices of the observed steps in ``x``."""
+        """Indices of the observed steps in ``x``: ``hist_points`` evenly spaced before
+        the last one, each step once (fewer where the history has fewer steps)."""
         last = max(n_hist - 2, 0)
-        return torch.linspace(0, last, self.config.hist_points).round().long()
+        steps = np.unique(np.round(np.linspace(0, last, self.config.hist_points)))
+        return torch.as_tensor(steps.astype(np.int64))
 
     def features(self, batch: SceneBatch) -> tuple[Tensor, Tensor, Tensor]:
         """``x`` ``(N, Dx)``, ``y`` ``(N, Dy)`` (local units) and ``(N,)`` whether the row's
@@ -251,6 +355,75 @@ class CVGMM(FramedModel, LearnedPredictor):
         out = self.predict_from(batch, x)
         out.aux.update(aux)
         return out
+
+    def optimizer_groups(self) -> list[dict[str, Any]]:
+        """With ``fit: em`` the mixtures are fitted before training and the steps leave
+        them as they are (a learning rate and weight decay of 0); else every parameter
+        at the run's rate."""
+        params = [p for p in self.parameters() if p.requires_grad]
+        if self.config.fit == "em":
+            return [{"params": params, "lr": 0.0, "weight_decay": 0.0}]
+        return [{"params": params}]
+
+    @torch.no_grad()
+    def fit_closed_form(self, windows: WindowSet, batch_size: int = 512) -> None:
+        """With ``fit: em``: every class's mixture fitted by EM
+        (:func:`fit_gaussian_mixture`) on the complete, labelled tracks of
+        ``windows`` (the training part; a class with fewer than two tracks gets the
+        mixture of all of them), the class prior set to the classes' frequencies (add
+        one).  The trainer calls it before the first step of a fresh run; nothing
+        happens with ``fit: gradient``.  The tracks are read as :meth:`features` reads
+        them, without the augmentations.
+
+        Raises:
+            CftrajError: no window holds a complete, labelled track.
+        """
+        cfg = self.config
+        if cfg.fit != "em":
+            return
+        was_training = self.training
+        self.eval()
+        tracks, labels = [], []
+        for start in range(0, windows.num_windows, batch_size):
+            stop = min(start + batch_size, windows.num_windows)
+            batch = collate_windows(windows, np.arange(start, stop))
+            x, y, complete = self.features(batch)
+            lat, lon = maneuver_labels(
+                batch, cfg.maneuver_labels, cfg.lane_change_m, cfg.brake_ratio, model=self.name
+            )
+            keep = complete & (lat >= 0) & (lon >= 0)
+            tracks.append(torch.cat([x, y], -1)[keep])
+            labels.append((lat * LON_CLASSES + lon)[keep])
+        self.train(was_training)
+        z = torch.cat(tracks) if tracks else torch.zeros(0, self.dx + self.dy)
+        m = torch.cat(labels) if labels else torch.zeros(0, dtype=torch.long)
+        if len(z) < 2:
+            raise CftrajError(
+                f"{self.name}: fit em needs at least two complete, labelled tracks in the "
+                f"training windows, found {len(z)}"
+            )
+        eye = torch.eye(z.shape[1], dtype=torch.float64)
+        for k in range(N_MANEUVERS):
+            own = z[m == k] if int((m == k).sum()) >= 2 else z
+            weight, mean, cov, _ = fit_gaussian_mixture(
+                own,
+                cfg.components,
+                reg_covar=cfg.reg_covar,
+                iterations=cfg.em_iterations,
+                tol=cfg.em_tol,
+                seed=k,
+            )
+            # covariances() adds reg_covar back; a tiny jitter keeps a singular scatter
+            # factorable.
+            low = torch.linalg.cholesky(cov - cfg.reg_covar * eye + 1e-9 * eye)
+            self.means[k] = mean.to(self.means.dtype)
+            self.weight_logits[k] = torch.log(weight.clamp_min(1e-30)).to(self.means.dtype)
+            self.tril[k] = low.to(self.tril.dtype)
+            diag = low.diagonal(dim1=-2, dim2=-1).clamp_min(1e-6)
+            self.diag[k] = torch.log(torch.expm1(diag)).to(self.diag.dtype)
+        counts = torch.bincount(m, minlength=N_MANEUVERS).to(torch.float64) + 1
+        self.maneuver_logits.copy_(torch.log(counts / counts.sum()).to(self.means.dtype))
+        self.initialised.fill_(True)
 
     @torch.no_grad()
     def init_from(self, tracks: Tensor, label: Tensor) -> None:
@@ -295,7 +468,12 @@ class CVGMM(FramedModel, LearnedPredictor):
         cfg = self.config
         n, n_fut = batch.num_rows, batch.fut.shape[1]
         log_w = torch.log_softmax(self.weight_logits, -1)
-        log_joint, cmean, ccov = condition_mixture(log_w, self.means, self.covariances(), x)
+        # Conditioned in float64: with a small reg_covar the conditional covariances of
+        # a fitted mixture are too near singular for float32 (they stay float64 here).
+        log_joint, cmean, ccov = condition_mixture(
+            log_w.double(), self.means.double(), self.covariances().double(), x.double()
+        )
+        log_joint, cmean = log_joint.to(x.dtype), cmean.to(x.dtype)
         log_px_m = torch.logsumexp(log_joint, -1)  # (N, M)
         resp = torch.softmax(log_joint, -1)  # p(c | x, m)
         prob = torch.softmax(torch.log_softmax(self.maneuver_logits, -1) + log_px_m, -1)
@@ -323,7 +501,7 @@ class CVGMM(FramedModel, LearnedPredictor):
         # Moment-matched per-step Gaussian: E[cov] + Cov[mean], 2 x 2 blocks.
         steps = torch.arange(n_fut, device=x.device)
         blocks = ccov.view(*ccov.shape[:2], n_fut, 2, n_fut, 2)[:, :, steps, :, steps]
-        blocks = blocks.permute(1, 2, 0, 3, 4)  # (M, C, F, 2, 2)
+        blocks = blocks.permute(1, 2, 0, 3, 4).to(x.dtype)  # (M, C, F, 2, 2)
         spread = cmean.view(n, *cmean.shape[1:3], n_fut, 2) - mean_local.view(n, 1, 1, n_fut, 2)
         second = blocks[None] + spread[..., :, None] * spread[..., None, :]
         cov = (weight[..., None, None, None] * second).sum((1, 2))  # (N, F, 2, 2)
@@ -354,6 +532,7 @@ class CVGMM(FramedModel, LearnedPredictor):
         dy = cmean.shape[-1]
         eye = torch.eye(dy, dtype=ccov.dtype, device=ccov.device)
         chol = torch.linalg.cholesky(ccov.reshape(-1, dy, dy) + 1e-6 * eye)  # (G, Dy, Dy)
+        chol = chol.to(cmean.dtype)
         z = torch.randn(n, k, dy, generator=gen, device=weight.device).to(cmean.dtype)
         rows = torch.arange(n, device=weight.device)[:, None]
         out = cmean.reshape(n, -1, dy)[rows, pick]  # (N, K, Dy)
@@ -374,10 +553,17 @@ class CVGMM(FramedModel, LearnedPredictor):
             return {"loss": zero, "track_nll": zero.detach(), "maneuver_ce": zero.detach()}
         z = torch.cat([x, y], -1)[keep]
         m = label[keep]
-        cov = self.covariances()[m]  # (R, C, D, D)
-        dist = torch.distributions.MultivariateNormal(self.means[m], covariance_matrix=cov)
-        log_w = torch.log_softmax(self.weight_logits, -1)[m]
-        log_p = torch.logsumexp(log_w + dist.log_prob(z[:, None]), -1)  # (R,)
+        # In float64 as predict_from's; one class at a time, so memory grows with the rows
+        # and components, not rows x components x D x D.
+        low = torch.linalg.cholesky(self.covariances().double())  # (M, C, D, D)
+        log_w = torch.log_softmax(self.weight_logits, -1)
+        log_p = z.new_zeros(len(z))
+        for k in torch.unique(m).tolist():
+            rows = m == k
+            dens = _log_normal(z[rows].double()[None] - self.means[k].double()[:, None], low[k])
+            log_p = log_p.index_put(
+                (rows.nonzero()[:, 0],), torch.logsumexp(log_w[k] + dens.T.to(z.dtype), -1)
+            )
         track_nll = -log_p.mean() / (z.shape[-1] / 2)
         ce = F.cross_entropy(self.maneuver_logits.expand(len(m), -1), m)
         losses = {
@@ -395,8 +581,7 @@ class CVGMM(FramedModel, LearnedPredictor):
         log_joint, cmean, ccov = out.aux["log_joint"], out.aux["cond_mean"], out.aux["cond_cov"]
         prior = torch.log_softmax(self.maneuver_logits, -1)[None, :, None]
         log_mc = torch.log_softmax((prior + log_joint[keep]).flatten(1), -1)
-        dist = torch.distributions.MultivariateNormal(
-            cmean[keep].flatten(1, 2), covariance_matrix=ccov.flatten(0, 1)
-        )
-        log_p = torch.logsumexp(log_mc + dist.log_prob(y[:, None]), -1)
+        diff = y[:, None].to(ccov.dtype) - cmean[keep].flatten(1, 2).to(ccov.dtype)  # (R, G, Dy)
+        dens = _log_normal(diff.transpose(0, 1), torch.linalg.cholesky(ccov.flatten(0, 1)))
+        log_p = torch.logsumexp(log_mc + dens.T.to(y.dtype), -1)
         return (-log_p.mean() / (y.shape[-1] / 2)).detach()
