@@ -21,10 +21,13 @@ configuration that brings two agents together is implausible.  The re-weighted
 maneuver probabilities are the marginals of ``prod_i p(m_i | x_i) prod_{i<j} psi``,
 approximated by ``vim_iterations`` mean-field updates (:func:`vim_reweight`).
 
-**Fitting.** The trainer's minibatches fit the mixtures by gradient descent on the
-class-conditional negative log-likelihood, and the class prior by cross-entropy
-(maximum likelihood; each covariance gets ``reg_covar`` on its diagonal), not by
-variational Bayes' closed-form updates: see docs/baselines.md.
+**Fitting.** Maximum likelihood, each covariance with ``reg_covar`` on its diagonal,
+not variational Bayes (docs/baselines.md).  With ``fit: em`` (the packaged config) the
+mixtures are fitted by EM on every complete, labelled training track before the first
+step (:meth:`CVGMM.fit_closed_form`, :func:`fit_gaussian_mixture`) and the class prior
+is the classes' frequencies; with ``fit: gradient`` the trainer's minibatches fit them
+by gradient descent on the class-conditional negative log-likelihood and the prior by
+cross-entropy.
 
 **Predictions.** ``mean`` is the mixture mean, ``gaussian`` the moment-matched
 bivariate Gaussian of every step, ``samples`` draws of (class, component) and then a
