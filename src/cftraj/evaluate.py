@@ -38,17 +38,16 @@ every agent of a window), averaged over the ``K`` samples, and
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import Tensor
 
 from cftraj.config import from_dict, to_dict
-from cftraj.data.batch import SceneBatch, collate_windows
+from cftraj.data.batch import SceneBatch, iter_batches
 from cftraj.data.registry import CollisionGeometry, DatasetInfo
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError, DataError
@@ -87,12 +86,6 @@ from cftraj.sampling import (
 COLLISION_KINDS = ("pred_pred", "pred_gt", "gt")
 #: The kinds whose collisions are a prediction's (``gt`` is the reference).
 PREDICTED_KINDS = ("pred_pred", "pred_gt")
-
-
-def iter_batches(ws: WindowSet, batch_size: int) -> Iterator[SceneBatch]:
-    """Consecutive windows in batches of ``batch_size`` windows."""
-    for start in range(0, ws.num_windows, batch_size):
-        yield collate_windows(ws, np.arange(start, min(start + batch_size, ws.num_windows)))
 
 
 def batch_collisions(

@@ -7,6 +7,7 @@ and neighbours).  Every model consumes it; :func:`to_padded` turns row tensors i
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
@@ -145,6 +146,12 @@ def collate_windows(ws: WindowSet, windows: np.ndarray | list[int]) -> SceneBatc
         dt=float(ws.spec.dt),
         extras={k: t(np.ascontiguousarray(v[rows])) for k, v in ws.extras.items()},
     )
+
+
+def iter_batches(ws: WindowSet, batch_size: int) -> Iterator[SceneBatch]:
+    """Consecutive windows in batches of ``batch_size`` windows."""
+    for start in range(0, ws.num_windows, batch_size):
+        yield collate_windows(ws, np.arange(start, min(start + batch_size, ws.num_windows)))
 
 
 class WindowDataset(Dataset[SceneBatch]):

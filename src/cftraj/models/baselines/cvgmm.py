@@ -46,7 +46,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from cftraj.data.batch import SceneBatch, collate_windows
+from cftraj.data.batch import SceneBatch, iter_batches
 from cftraj.data.windows import WindowSet
 from cftraj.errors import CftrajError
 from cftraj.models.base import register_model
@@ -146,9 +146,9 @@ def condition_mixture(
     sxx, syx, syy = cov[..., :dx, :dx], cov[..., dx:, :dx], cov[..., dx:, dx:]
     lxx = torch.linalg.cholesky(sxx)
     diff = x[:, None, None, :] - mu_x  # (N, G, C, Dx)
-    white = torch.linalg.solve_triangular(lxx, diff[..., None], upper=False)[..., 0]
-    log_det = torch.log(torch.diagonal(lxx, dim1=-2, dim2=-1)).sum(-1)
-    log_px = -0.5 * white.square().sum(-1) - log_det - 0.5 * dx * _LOG_2PI
+    g, c = mean.shape[:2]
+    flat = diff.permute(1, 2, 0, 3).reshape(g * c, len(x), dx)
+    log_px = _log_normal(flat, lxx.reshape(g * c, dx, dx)).view(g, c, -1).permute(2, 0, 1)
     # gain = Syx Sxx^-1, from Sxx^-1 Sxy by two triangular solves.
     gain = torch.cholesky_solve(syx.transpose(-1, -2), lxx).transpose(-1, -2)  # (G, C, Dy, Dx)
     cond_mean = mu_y + (gain @ diff[..., None])[..., 0]
@@ -338,19 +338,22 @@ class CVGMM(FramedModel, LearnedPredictor):
         """:meth:`_forward`, under the config's augmentations while training."""
         return augmented_forward(self._forward, batch, self.config, self.training)
 
-    def _forward(self, batch: SceneBatch) -> ModelOutput:
+    def labelled_tracks(self, batch: SceneBatch) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`features`' ``x`` and ``y`` and ``(N,)`` each row's maneuver class,
+        ``-1`` for a row not fitted on (its track incomplete or its class unknown)."""
         x, y, complete = self.features(batch)
+        cfg = self.config
         lat, lon = maneuver_labels(
-            batch,
-            self.config.maneuver_labels,
-            self.config.lane_change_m,
-            self.config.brake_ratio,
-            model="cvgmm-vim",
+            batch, cfg.maneuver_labels, cfg.lane_change_m, cfg.brake_ratio, model=self.name
         )
-        label = torch.where((lat >= 0) & (lon >= 0), lat * LON_CLASSES + lon, -1)
+        known = complete & (lat >= 0) & (lon >= 0)
+        return x, y, torch.where(known, lat * LON_CLASSES + lon, -1)
+
+    def _forward(self, batch: SceneBatch) -> ModelOutput:
+        x, y, label = self.labelled_tracks(batch)
         # The features as this forward saw them (under augmentation, the transformed
         # window's), for the loss; prediction below reads x only.
-        aux = {"x": x, "y": y, "label": torch.where(complete, label, -1)}
+        aux = {"x": x, "y": y, "label": label}
         if self.training:
             if not bool(self.initialised):
                 self.init_from(torch.cat([x, y], -1), aux["label"])
@@ -387,16 +390,10 @@ class CVGMM(FramedModel, LearnedPredictor):
         was_training = self.training
         self.eval()
         tracks, labels = [], []
-        for start in range(0, windows.num_windows, batch_size):
-            stop = min(start + batch_size, windows.num_windows)
-            batch = collate_windows(windows, np.arange(start, stop))
-            x, y, complete = self.features(batch)
-            lat, lon = maneuver_labels(
-                batch, cfg.maneuver_labels, cfg.lane_change_m, cfg.brake_ratio, model=self.name
-            )
-            keep = complete & (lat >= 0) & (lon >= 0)
-            tracks.append(torch.cat([x, y], -1)[keep])
-            labels.append((lat * LON_CLASSES + lon)[keep])
+        for batch in iter_batches(windows, batch_size):
+            x, y, label = self.labelled_tracks(batch)
+            tracks.append(torch.cat([x, y], -1)[label >= 0])
+            labels.append(label[label >= 0])
         self.train(was_training)
         z = torch.cat(tracks) if tracks else torch.zeros(0, self.dx + self.dy)
         m = torch.cat(labels) if labels else torch.zeros(0, dtype=torch.long)
@@ -418,15 +415,27 @@ class CVGMM(FramedModel, LearnedPredictor):
             )
             # covariances() adds reg_covar back; a tiny jitter keeps a singular scatter
             # factorable.
-            low = torch.linalg.cholesky(cov - cfg.reg_covar * eye + 1e-9 * eye)
+            self._set_factor(k, torch.linalg.cholesky(cov - cfg.reg_covar * eye + 1e-9 * eye))
             self.means[k] = mean.to(self.means.dtype)
             self.weight_logits[k] = torch.log(weight.clamp_min(1e-30)).to(self.means.dtype)
-            self.tril[k] = low.to(self.tril.dtype)
-            diag = low.diagonal(dim1=-2, dim2=-1).clamp_min(1e-6)
-            self.diag[k] = torch.log(torch.expm1(diag)).to(self.diag.dtype)
-        counts = torch.bincount(m, minlength=N_MANEUVERS).to(torch.float64) + 1
-        self.maneuver_logits.copy_(torch.log(counts / counts.sum()).to(self.means.dtype))
+        self._set_prior(m)
         self.initialised.fill_(True)
+
+    @torch.no_grad()
+    def _set_factor(self, k: slice | int, low: Tensor) -> None:
+        """Class ``k``'s covariance factors (:meth:`covariances`, less ``reg_covar``) set
+        to the lower triangular ``low``, broadcast over its components."""
+        self.tril[k] = low.to(self.tril.dtype)
+        # The floor keeps the softplus inverse finite where a near-singular scatter's
+        # factor has a vanishing diagonal.
+        diag = low.diagonal(dim1=-2, dim2=-1).clamp_min(1e-6)
+        self.diag[k] = torch.log(torch.expm1(diag)).to(self.diag.dtype)
+
+    @torch.no_grad()
+    def _set_prior(self, label: Tensor) -> None:
+        """The class prior at the frequencies of ``label`` (add one)."""
+        counts = torch.bincount(label, minlength=N_MANEUVERS).to(torch.float64) + 1
+        self.maneuver_logits.copy_(torch.log(counts / counts.sum()).to(self.maneuver_logits.dtype))
 
     @torch.no_grad()
     def init_from(self, tracks: Tensor, label: Tensor) -> None:
@@ -452,13 +461,10 @@ class CVGMM(FramedModel, LearnedPredictor):
             + 0.1 * torch.diag_embed(cov.diagonal())
             + self.config.reg_covar * torch.eye(z.shape[1], dtype=z.dtype, device=z.device)
         )
-        low = torch.linalg.cholesky(cov)
-        self.tril.copy_(low.expand_as(self.tril))
-        self.diag.copy_(torch.log(torch.expm1(low.diagonal())).expand_as(self.diag))
+        self._set_factor(slice(None), torch.linalg.cholesky(cov))
         # The class prior at the batch's class frequencies (add-one): left to its
         # cross-entropy from uniform, it was still near uniform after 300 steps.
-        counts = torch.bincount(m, minlength=N_MANEUVERS).to(z.dtype) + 1
-        self.maneuver_logits.copy_(torch.log(counts / counts.sum()))
+        self._set_prior(m)
         c = self.config.components
         for k in range(N_MANEUVERS):
             pool = z[m == k] if bool((m == k).any()) else z
